@@ -1,0 +1,215 @@
+"""The ``coevo`` command line: ``coevo basis | design | passive | config | bench``.
+
+Every verb that computes figures takes ``--json`` (one JSON object on stdout) and exits with status 2 and a
+one-line error on bad input, before any work starts where the input can be checked up front.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coevo import __version__
+from coevo.config import ConfigError, to_dict, write_config
+from coevo.errors import InputError
+from coevo.experiment import ExperimentConfig, load
+
+
+def _config(args: argparse.Namespace) -> ExperimentConfig:
+    return load(args.config, args.set or ())
+
+
+def _emit(args: argparse.Namespace, figures: dict[str, Any], text: str) -> None:
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        print(text)
+
+
+def cmd_basis(args: argparse.Namespace) -> None:
+    """Offline phase: sample, PCA, save the basis, its metadata and a scree plot."""
+    from coevo.morphology.spectral import compute_basis
+    from coevo.results.figures import scree_plot
+    from coevo.sim.myoleg import MODEL_FILE, load_model
+
+    cfg = _config(args)
+    out = Path(args.out or Path(cfg.out) / "basis")
+    model = load_model()
+    basis = compute_basis(model, cfg.basis, MODEL_FILE, progress=not args.json)
+    path = basis.save(out / "basis.npz")
+    plot = scree_plot(basis, out / "scree.png")
+    write_config(cfg, out / "config.yaml")
+    cum = basis.explained()
+    rows = [(k, 100 * (cum[k - 1] - (cum[k - 2] if k > 1 else 0)), 100 * cum[k - 1]) for k in range(1, 11)]
+    (out / "explained_variance.csv").write_text(
+        "k,component_pct,cumulative_pct\n" + "".join(f"{k},{c:.4f},{t:.4f}\n" for k, c, t in rows)
+    )
+    text = [
+        f"basis: {basis.n_groups} groups ({'symmetric' if basis.symmetric else 'asymmetric'}), "
+        f"{cfg.basis.samples} samples, {basis.settings['resets']} resets",
+        " k  component %  cumulative %",
+    ]
+    text += [f"{k:2d}  {c:11.2f}  {t:12.2f}" for k, c, t in rows]
+    text += [f"wrote {path}", f"wrote {plot}"]
+    figures = {
+        "groups": basis.n_groups,
+        "symmetric": basis.symmetric,
+        "samples": cfg.basis.samples,
+        "resets": basis.settings["resets"],
+        "cumulative_explained": [t / 100 for _, _, t in rows],
+        "basis": str(path),
+        "scree": str(plot),
+    }
+    _emit(args, figures, "\n".join(text))
+
+
+def _parse_z(text: str | None, dim: int) -> np.ndarray:
+    if text is None:
+        return np.zeros(dim)
+    try:
+        values = [float(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        raise ConfigError(f"--z: expected {dim} numbers separated by commas, got {text!r}") from None
+    return np.array(values)
+
+
+def cmd_design(args: argparse.Namespace) -> None:
+    """Decode a latent z in the configured design space and print the per-group triads."""
+    from coevo.morphology.spaces import make_space
+    from coevo.sim.myoleg import load_model
+    from coevo.sim.terrain import check_terrain
+
+    cfg = _config(args)
+    check_terrain(cfg.terrain)
+    model = load_model()
+    names = [model.actuator(i).name for i in range(model.nu)]
+    space = make_space(cfg.design, names)
+    z = _parse_z(args.z, space.dim)
+    decoded = space.decode(z)
+    first = [idx[0] for idx in space.groups.members]
+    group_triads = decoded.triads[first]
+    figures = {
+        **space.describe(),
+        "latent_lower": space.lower.tolist(),
+        "latent_upper": space.upper.tolist(),
+        "clip_l1": float(decoded.clip_l1),
+        "clip_max": float(decoded.clip_max),
+        "groups_triads": {g: t.tolist() for g, t in zip(space.groups.group_names, group_triads, strict=True)},
+    }
+    lines = [
+        f"{space.name} space: dim {space.dim}, params {','.join(space.params) or '-'}, "
+        f"{space.groups.n_groups} groups; clipped L1 {float(decoded.clip_l1):.4f}",
+        f"{'group':<16}{'sigma':>8}{'nu':>8}{'kappa':>8}",
+    ]
+    lines += [
+        f"{g:<16}{t[0]:8.3f}{t[1]:8.3f}{t[2]:8.3f}" for g, t in zip(space.groups.group_names, group_triads, strict=True)
+    ]
+    _emit(args, figures, "\n".join(lines))
+
+
+def cmd_passive(args: argparse.Namespace) -> None:
+    """Plot MuJoCo's passive force-length curves for κ ∈ {0.5, 1, 2} on a few MyoLeg muscles."""
+    from coevo.results.figures import passive_curves, passive_plot
+    from coevo.sim.myoleg import load_model
+
+    model = load_model()
+    names = {model.actuator(i).name for i in range(model.nu)}
+    unknown = [m for m in args.muscles if m not in names]
+    if unknown:
+        raise ConfigError(f"--muscles: unknown muscle(s) {', '.join(unknown)}")
+    curves = passive_curves(model, args.muscles)
+    path = passive_plot(curves, Path(args.out) / "passive_kappa.png")
+    figures: dict[str, Any] = {"plot": str(path), "muscles": {}}
+    lines = [f"{'muscle':<12}{'kappa':>6}{'FP(L=1.1) N':>14}{'FP(L=1.3) N':>14}"]
+    for name, by_kappa in curves.items():
+        figures["muscles"][name] = {}
+        for kappa, (lengths, force) in by_kappa.items():
+            at = np.interp([1.1, 1.3], lengths, force)
+            figures["muscles"][name][str(kappa)] = {"FP_1.1": at[0], "FP_1.3": at[1]}
+            lines.append(f"{name:<12}{kappa:6.2f}{at[0]:14.2f}{at[1]:14.2f}")
+    lines.append(f"wrote {path}")
+    _emit(args, figures, "\n".join(lines))
+
+
+def cmd_config(args: argparse.Namespace) -> None:
+    """Validate a config and print the effective values."""
+    cfg = _config(args)
+    if args.json:
+        print(json.dumps(to_dict(cfg)))
+    else:
+        import yaml
+
+        print(yaml.safe_dump(to_dict(cfg), sort_keys=False), end="")
+
+
+def cmd_bench(args: argparse.Namespace) -> None:
+    """Benchmarks (see ``coevo bench sim``)."""
+    from coevo.sim.bench import run_sim_bench
+
+    figures, text = run_sim_bench(envs=args.envs, threads=args.threads, seconds=args.seconds, task=args.task)
+    _emit(args, figures, text)
+
+
+def _common(p: argparse.ArgumentParser, config: bool = True) -> None:
+    if config:
+        p.add_argument("--config", help="YAML experiment config (default: coevo/configs/default.yaml)")
+        p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (repeatable)")
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON object on stdout")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(prog="coevo", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"coevo {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def add(name: str, fn: Callable[[argparse.Namespace], None], help: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help, description=help)
+        p.set_defaults(fn=fn)
+        return p
+
+    p = add("basis", cmd_basis, "offline phase: PCA of muscle lengths under random excitation")
+    _common(p)
+    p.add_argument("--out", help="output folder (default: <out>/basis)")
+
+    p = add("design", cmd_design, "decode a latent design z and print its per-group triads")
+    _common(p)
+    p.add_argument("--z", help="latent values separated by commas (default: zeros)")
+
+    p = add("passive", cmd_passive, "plot passive force-length curves for kappa in {0.5, 1, 2}")
+    _common(p, config=False)
+    p.add_argument("--muscles", nargs="+", default=["soleus_r", "gaslat_r", "recfem_r", "tibant_r"])
+    p.add_argument("--out", default="results/figures", help="output folder")
+
+    p = add("config", cmd_config, "validate a config and print the effective values")
+    _common(p)
+
+    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim`")
+    p.add_argument("what", choices=["sim"], help="what to benchmark")
+    p.add_argument("--envs", type=int, nargs="+", default=[1, 16, 64], help="batch sizes N")
+    p.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
+    p.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
+    p.add_argument("--task", default="walk", help="terrain of the VecEnv")
+    _common(p, config=False)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``coevo`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        args.fn(args)
+    except InputError as err:  # the user's input: one line; anything else is a bug and keeps its traceback
+        print(f"coevo {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,20 @@
+# coevo's default experiment config. Every key is optional; unknown keys are errors.
+# Override any key on the command line: coevo basis --set basis.samples=5000
+terrain: walk          # walk | rough | hilly | stair
+out: results           # output root
+
+basis:                 # the offline phase (coevo basis)
+  samples: 20000       # muscle-length samples recorded
+  hold_time: 0.2       # seconds each random excitation a ~ U(0,1) is held
+  sample_every: 10     # physics steps between samples (10 = the 100 Hz control rate)
+  fall_height: 0.5     # pelvis height (m) below which the body is reset
+  keyframe: 0          # start/reset keyframe (0 = standing)
+  symmetric: true      # average left/right muscles into 40 groups before PCA
+  seed: 0
+
+design:                # the space designs are searched in
+  space: spectral      # fixed | direct | spectral
+  params: [sigma, nu, kappa]
+  k: 5                 # spectral: basis vectors per parameter (latent dim = k * len(params))
+  basis: results/basis/basis.npz
+  strict: false        # true: a design outside the box is an error; false: clipped and reported

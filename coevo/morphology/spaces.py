@@ -1,0 +1,186 @@
+"""Design spaces: a latent z decoded into per-muscle triads.
+
+Every space is linear over per-group parameters: Θ(z) = Θ̄ + B z, clipped into the box, then expanded from
+groups to muscles. Θ̄ is all ones (the unmodified body); Θ stacks the evolved parameters parameter-major,
+[σ over groups, ν over groups, κ over groups] (only those evolved); parameters not evolved stay 1.
+
+- **fixed**: no parameters, B is empty (0-D): the unmodified body.
+- **direct**: every muscle × the chosen parameters, no symmetry, B = I (240-D for the full triad).
+- **spectral**: B = blockdiag(V_k, …) with one V_k block per evolved parameter (15-D for k = 5 and the
+  full triad), over symmetric groups or, without symmetry, over every muscle.
+
+Latent bounds: z_j ∈ [Σ_i min(B_ij a_i, B_ij b_i), Σ_i max(B_ij a_i, B_ij b_i)] with [a_i, b_i] = box − 1 for
+the parameter of row i. For any Θ in the box, z_j = B_jᵀ (Θ − Θ̄) (B has orthonormal columns) lies in that
+interval, so every in-box design of the spanned subspace is reachable; for ``direct`` the latent box is the
+parameter box itself.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from coevo.config import ConfigError, option
+from coevo.morphology.spectral import SpectralBasis
+from coevo.morphology.symmetry import SymmetryGroups
+from coevo.morphology.triad import BOUNDS, PARAMS, Clipped, DesignError, clip_triads, param_index
+
+SpaceKind = Literal["fixed", "direct", "spectral"]
+
+
+@dataclass(frozen=True)
+class DesignConfig:
+    """Which design space a run searches."""
+
+    space: SpaceKind = option("spectral", "fixed | direct | spectral")
+    params: tuple[str, ...] = option(PARAMS, "evolved parameters, a subset of sigma, nu, kappa", choices=PARAMS)
+    k: int = option(5, "spectral: basis vectors kept per parameter", ge=1)
+    basis: str = option("results/basis/basis.npz", "spectral: basis file written by `coevo basis`")
+    strict: bool = option(False, "a design outside the box is an error (else it is clipped and reported)")
+
+    def validate(self, prefix: str = "") -> None:
+        """Cross-field checks."""
+        key = f"{prefix}.params" if prefix else "params"
+        if len(set(self.params)) != len(self.params):
+            raise ConfigError(f"config key '{key}': repeated parameter in {list(self.params)}")
+        if self.space != "fixed" and not self.params:
+            raise ConfigError(f"config key '{key}': a {self.space} space needs at least one parameter")
+
+
+@dataclass(frozen=True)
+class Decoded:
+    """Designs decoded from latents."""
+
+    z: np.ndarray
+    """(..., dim) the latents."""
+    triads: np.ndarray
+    """(..., n_muscles, 3) multipliers, inside the box."""
+    clip_l1: np.ndarray
+    """(...) total amount clipped off each design (0 when z decodes inside the box)."""
+    clip_max: np.ndarray
+    """(...) largest single clipped amount."""
+
+
+class DesignSpace:
+    """A linear design space Θ(z) = Θ̄ + B z over groups of muscles (see the module docstring)."""
+
+    def __init__(
+        self,
+        name: str,
+        groups: SymmetryGroups,
+        params: Sequence[str],
+        basis: np.ndarray,
+        strict: bool = False,
+    ) -> None:
+        self.name = name
+        self.groups = groups
+        self.params = tuple(params)
+        self.columns = [param_index(p) for p in self.params]
+        self.basis = np.asarray(basis, dtype=float)
+        rows = len(self.params) * groups.n_groups
+        if self.basis.shape[0] != rows:
+            raise DesignError(f"basis has {self.basis.shape[0]} rows, the space needs {rows}")
+        self.strict = strict
+        lo = np.repeat([BOUNDS[p][0] - 1.0 for p in self.params], groups.n_groups)
+        hi = np.repeat([BOUNDS[p][1] - 1.0 for p in self.params], groups.n_groups)
+        b = self.basis
+        self.lower = np.minimum(b * lo[:, None], b * hi[:, None]).sum(axis=0)
+        self.upper = np.maximum(b * lo[:, None], b * hi[:, None]).sum(axis=0)
+
+    @property
+    def dim(self) -> int:
+        """Latent dimension (0 fixed, 240 direct full triad, 3k spectral)."""
+        return self.basis.shape[1]
+
+    @property
+    def muscle_names(self) -> tuple[str, ...]:
+        """The muscles designs are made for."""
+        return self.groups.muscle_names
+
+    def _check_z(self, z: np.ndarray) -> np.ndarray:
+        z = np.asarray(z, dtype=float)
+        if z.ndim == 0 or z.shape[-1] != self.dim:
+            raise DesignError(f"{self.name} design vector must have length {self.dim}, got shape {z.shape}")
+        if not np.isfinite(z).all():
+            raise DesignError(
+                f"{self.name} design vector contains NaN or inf at index {np.argwhere(~np.isfinite(z))[0][-1]}"
+            )
+        return z
+
+    def group_values(self, z: np.ndarray) -> np.ndarray:
+        """Unclipped Θ(z) as (..., n_groups, 3) multipliers (parameters not evolved are 1)."""
+        z = self._check_z(z)
+        theta = np.ones(z.shape[:-1] + (self.groups.n_groups, len(PARAMS)))
+        if self.dim:
+            delta = (z @ self.basis.T).reshape(z.shape[:-1] + (len(self.params), self.groups.n_groups))
+            theta[..., self.columns] += np.swapaxes(delta, -1, -2)
+        return theta
+
+    def decode(self, z: np.ndarray) -> Decoded:
+        """Latents (..., dim) → per-muscle triads (..., n_muscles, 3), clipped into the box (or strict error)."""
+        z = self._check_z(z)
+        triads = self.groups.expand(self.group_values(z))
+        clipped: Clipped = clip_triads(triads, self.muscle_names, strict=self.strict)
+        # Report clipping per group parameter, not per muscle, so tied muscles don't count twice.
+        first = [idx[0] for idx in self.groups.members]
+        excess = clipped.excess[..., first, :]
+        return Decoded(z, clipped.triads, excess.sum(axis=(-1, -2)), excess.max(axis=(-1, -2), initial=0.0))
+
+    def encode(self, triads: np.ndarray) -> np.ndarray:
+        """Per-muscle triads → the latent of their projection onto the space (exact for designs in it).
+
+        Tied muscles are averaged; for a design of the space (in the box), ``decode(encode(t)) == t``.
+        """
+        triads = np.asarray(triads, dtype=float)
+        if triads.shape[-2:] != (self.groups.n_muscles, 3):
+            raise DesignError(f"triads must have shape (..., {self.groups.n_muscles}, 3), got {triads.shape}")
+        per_group = np.stack([self.groups.average(triads[..., c]) for c in self.columns], axis=-2)
+        delta = (per_group - 1.0).reshape(triads.shape[:-2] + (-1,))
+        return delta @ self.basis  # B has orthonormal columns
+
+    def describe(self) -> dict[str, object]:
+        """Summary for tables and ``--json``."""
+        return {
+            "space": self.name,
+            "dim": self.dim,
+            "params": list(self.params),
+            "groups": self.groups.n_groups,
+            "symmetric": self.groups.symmetric,
+            "muscles": self.groups.n_muscles,
+            "strict": self.strict,
+        }
+
+
+def fixed_space(muscle_names: Sequence[str]) -> DesignSpace:
+    """The unmodified body (0-D)."""
+    groups = SymmetryGroups.from_names(muscle_names, symmetric=False)
+    return DesignSpace("fixed", groups, (), np.zeros((0, 0)))
+
+
+def direct_space(muscle_names: Sequence[str], params: Sequence[str] = PARAMS, strict: bool = False) -> DesignSpace:
+    """Every muscle × ``params`` searched directly, no symmetry, no PCA (the Transform2Act-style baseline)."""
+    groups = SymmetryGroups.from_names(muscle_names, symmetric=False)
+    n = len(params) * groups.n_groups
+    return DesignSpace("direct", groups, params, np.eye(n), strict)
+
+
+def spectral_space(basis: SpectralBasis, k: int, params: Sequence[str] = PARAMS, strict: bool = False) -> DesignSpace:
+    """Θ(z) = Θ̄ + blockdiag(V_k, …) z over the basis's groups (symmetric or not)."""
+    vk = basis.top(k)
+    return DesignSpace("spectral", basis.groups, params, np.kron(np.eye(len(params)), vk), strict)
+
+
+def make_space(cfg: DesignConfig, muscle_names: Sequence[str]) -> DesignSpace:
+    """The design space a config names, for a model with ``muscle_names``."""
+    if cfg.space == "fixed":
+        return fixed_space(muscle_names)
+    if cfg.space == "direct":
+        return direct_space(muscle_names, cfg.params, cfg.strict)
+    basis = SpectralBasis.load(cfg.basis)
+    basis.check_model(muscle_names)
+    if cfg.k > basis.n_groups:
+        raise ConfigError(f"config key 'design.k': must be <= {basis.n_groups} (the basis's groups), got {cfg.k}")
+    return spectral_space(basis, cfg.k, cfg.params, cfg.strict)

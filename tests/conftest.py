@@ -1,0 +1,46 @@
+"""Shared fixtures: the real MyoLeg model and a small real basis. MyoSuite writes only into a temp dir of ours."""
+
+import os
+import tempfile
+from pathlib import Path
+
+_SCRATCH = Path(tempfile.mkdtemp(prefix="coevo-tests-"))
+os.environ["COEVO_SCRATCH"] = str(_SCRATCH / "scratch")
+os.environ["TMPDIR"] = str(_SCRATCH)
+tempfile.tempdir = str(_SCRATCH)
+os.environ["HF_HUB_OFFLINE"] = "1"
+os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+import pytest  # noqa: E402
+
+from coevo.morphology.spectral import BasisConfig, compute_basis  # noqa: E402
+from coevo.sim.myoleg import load_model  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def scratch() -> Path:
+    return _SCRATCH
+
+
+@pytest.fixture
+def model():
+    """A fresh copy of the real MyoLeg model."""
+    return load_model()
+
+
+@pytest.fixture(scope="session")
+def muscle_names():
+    m = load_model()
+    return [m.actuator(i).name for i in range(m.nu)]
+
+
+@pytest.fixture(scope="session")
+def small_basis():
+    """A real symmetric basis on 2000 samples (a few seconds)."""
+    return compute_basis(load_model(), BasisConfig(samples=2000, seed=3), "myolegs_with_torso.xml", progress=False)
+
+
+@pytest.fixture(scope="session")
+def small_basis_file(small_basis, tmp_path_factory):
+    return small_basis.save(tmp_path_factory.mktemp("basis") / "basis.npz")

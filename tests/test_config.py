@@ -1,0 +1,42 @@
+import pytest
+
+from coevo.config import ConfigError, to_dict
+from coevo.experiment import ExperimentConfig, default_config_path, load
+
+
+def test_default_file_matches_code_defaults():
+    assert to_dict(load(default_config_path())) == to_dict(ExperimentConfig())
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("basis.sampels=10", "unknown config key 'basis.sampels'"),
+        ("terrain=moon", "config key 'terrain': 'moon' is not allowed"),
+        ("basis.samples=ten", "config key 'basis.samples': expected an integer"),
+        ("basis.hold_time=0", "config key 'basis.hold_time': must be > 0.0"),
+        ("basis.symmetric=3", "config key 'basis.symmetric': expected true/false"),
+        ("design.space=random", "config key 'design.space': expected one of"),
+        ("design.params=[sigma,sigma]", "config key 'design.params': repeated"),
+        ("design.k=0", "config key 'design.k': must be >= 1"),
+        ("nokey", "expected key=value"),
+    ],
+)
+def test_bad_values_name_the_key(override, message):
+    with pytest.raises(ConfigError, match=message):
+        load(overrides=[override])
+
+
+def test_yaml_file_errors(tmp_path):
+    f = tmp_path / "c.yaml"
+    f.write_text("basis:\n  samples: 500\ndesign:\n  params: [nu]\n")
+    cfg = load(f)
+    assert cfg.basis.samples == 500 and cfg.design.params == ("nu",)
+    f.write_text("basis: [1, 2]\n")
+    with pytest.raises(ConfigError, match="config key 'basis': expected a mapping"):
+        load(f)
+    f.write_text("basis: {samples: 1\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load(f)
+    with pytest.raises(ConfigError, match="not found"):
+        load(tmp_path / "missing.yaml")
