@@ -10,7 +10,9 @@ from pathlib import Path
 from coevo.config import load_config, option, section
 from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
+from coevo.sim.task import TaskConfig
 from coevo.sim.terrain import TERRAINS
+from coevo.sim.vecenv import SimConfig
 
 
 @dataclass(frozen=True)
@@ -21,6 +23,8 @@ class ExperimentConfig:
     out: str = option("results", "output root; each command writes into a folder below it")
     basis: BasisConfig = section(BasisConfig)
     design: DesignConfig = section(DesignConfig)
+    sim: SimConfig = section(SimConfig)
+    task: TaskConfig = section(TaskConfig)
 
 
 def default_config_path() -> Path:

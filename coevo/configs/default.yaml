@@ -18,3 +18,27 @@ design:                # the space designs are searched in
   k: 5                 # spectral: basis vectors per parameter (latent dim = k * len(params))
   basis: results/basis/basis.npz
   strict: false        # true: a design outside the box is an error; false: clipped and reported
+
+sim:                   # the batched simulation (coevo.sim.MyoLegVecEnv)
+  num_envs: 16
+  threads: 1           # threads stepping the batch (MuJoCo releases the GIL)
+  seed: 0              # env i draws its terrains from seed + i
+
+task:                  # MyoSuite's registered values for the four walking envs
+  frame_skip: 10
+  max_episode_steps: 1000
+  min_height: 0.8
+  max_rot: 0.8
+  knee_height: 0.61    # terrains only
+  hip_period: 100
+  target_x_vel: 0.0
+  target_y_vel: 1.2
+  reset_keyframe: 2
+  random_terrain_scale: false
+  reward:              # dense reward = sum of weight * term
+    vel_reward: 5.0    # forward progress
+    done: -100.0
+    cyclic_hip: -10.0
+    ref_rot: 10.0      # balance
+    joint_angle_rew: 5.0
+    act_mag: 0.0       # effort (logged; MyoSuite weight 0)

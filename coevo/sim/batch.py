@@ -1,0 +1,127 @@
+"""A batch of N MyoLeg simulations, each with its own muscle parameter rows and its own terrain.
+
+Each env owns an in-process copy of the compiled model (its design rows and height field live there) and an
+``MjData``. A step runs ``mj_step(model, data, frame_skip)`` per env — the whole control step in one C call,
+so there is no Python loop per physics step — on a pool of threads (MuJoCo releases the GIL), then the
+position/velocity/actuation stages only, which is what observations need: the same numbers as MyoSuite's
+trailing full ``mj_forward`` at about 60 % of its cost (the constraint solver is skipped).
+
+Why not ``mujoco.batch.Batch`` or ``mujoco.rollout``: both were measured (README, Performance). ``rollout``
+is open-loop over a fixed control sequence, so a closed-loop policy would pay a state copy per env and
+step; ``Batch`` keeps per-sim parameter rows, but its derived fields come back as copies and it ran at
+0.84× raw ``mj_step`` on one thread here, below the target. A thread pool over per-env models keeps the
+simulation MuJoCo's own, bit-identical to a plain loop, and lets every env carry its own height field.
+"""
+
+from __future__ import annotations
+
+import copy
+from concurrent.futures import ThreadPoolExecutor
+from typing import ClassVar
+
+import mujoco
+import numpy as np
+
+from coevo.morphology.triad import MuscleParams
+from coevo.sim.terrain import apply_terrain, check_terrain
+
+_DIVERGED = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
+def _observed_stages(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Recompute what observations read at the current state (kinematics, tendons, velocities, forces)."""
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    mujoco.mj_tendon(model, data)
+    mujoco.mj_transmission(model, data)
+    mujoco.mj_fwdVelocity(model, data)
+    mujoco.mj_fwdActuation(model, data)
+
+
+class SimBatch:
+    """N simulations with per-env designs and terrains, stepped on ``threads`` threads."""
+
+    #: Fields gathered into (N, ...) arrays after every step.
+    FIELDS: ClassVar[tuple[str, ...]] = (
+        "qpos", "qvel", "act", "xpos", "xipos", "xquat", "cvel",
+        "actuator_length", "actuator_velocity", "actuator_force",
+    )  # fmt: skip
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        num_envs: int,
+        terrain: str = "walk",
+        threads: int = 1,
+        seed: int = 0,
+        random_terrain_scale: bool = False,
+    ) -> None:
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        if threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        self.terrain = check_terrain(terrain)
+        self.num_envs = num_envs
+        self.params = MuscleParams(model)
+        self.models = [copy.copy(model) for _ in range(num_envs)]
+        self.datas = [mujoco.MjData(m) for m in self.models]
+        # One generator per env, seeded seed + i: env i draws the same terrains as MyoSuite's env reset(seed + i).
+        self.rngs = [np.random.default_rng(seed + i) for i in range(num_envs)]
+        self.random_terrain_scale = random_terrain_scale
+        self.triads = np.ones((num_envs, self.params.n_muscles, 3))
+        self.threads = min(threads, num_envs)
+        self._chunks = [c for c in np.array_split(np.arange(num_envs), self.threads) if len(c)]
+        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+
+    def close(self) -> None:
+        """Stop the thread pool."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def set_designs(self, triads: np.ndarray, env_ids: np.ndarray) -> None:
+        """Write designs (len(env_ids), n_muscles, 3) into those envs' models (takes effect at once)."""
+        gain, bias = self.params.rows(triads)
+        for j, i in enumerate(env_ids):
+            self.models[i].actuator_gainprm[:] = gain[j]
+            self.models[i].actuator_biasprm[:] = bias[j]
+            self.triads[i] = triads[j]
+
+    def reset(self, env_ids: np.ndarray, keyframe: int) -> None:
+        """New terrain draw and the keyframe state, as MyoSuite's reset (then a full forward pass)."""
+        for i in env_ids:
+            m, d = self.models[i], self.datas[i]
+            apply_terrain(m, self.terrain, self.rngs[i], fixed=not self.random_terrain_scale)
+            mujoco.mj_resetDataKeyframe(m, d, keyframe)
+            mujoco.mj_forward(m, d)
+
+    def _step_chunk(self, ids: np.ndarray, ctrl: np.ndarray, nstep: int) -> None:
+        for i in ids:
+            m, d = self.models[i], self.datas[i]
+            d.ctrl[:] = ctrl[i]
+            mujoco.mj_step(m, d, nstep)
+            _observed_stages(m, d)
+
+    def step(self, ctrl: np.ndarray, nstep: int) -> None:
+        """Hold ``ctrl`` (N, nu) for ``nstep`` physics steps in every env."""
+        if self._pool is None:
+            self._step_chunk(self._chunks[0], ctrl, nstep)
+            return
+        for f in [self._pool.submit(self._step_chunk, c, ctrl, nstep) for c in self._chunks]:
+            f.result()
+
+    def gather(self) -> dict[str, np.ndarray]:
+        """Current state and derived quantities of every env, as (N, ...) arrays."""
+        return {name: np.stack([getattr(d, name) for d in self.datas]) for name in self.FIELDS}
+
+    def diverged(self, state: dict[str, np.ndarray]) -> np.ndarray:
+        """(N,) envs whose simulation went unstable: MuJoCo's bad-state warnings or non-finite state/activation.
+
+        MuJoCo resets a sim whose accelerations blow up and raises a warning, so the warning counters
+        (zeroed by our reset) are checked as well as finiteness.
+        """
+        bad = ~(
+            np.isfinite(state["qpos"]).all(1) & np.isfinite(state["qvel"]).all(1) & np.isfinite(state["act"]).all(1)
+        )
+        warned = np.array([any(d.warning[w].number > 0 for w in _DIVERGED) for d in self.datas])
+        return bad | warned

@@ -1,0 +1,173 @@
+"""``coevo bench sim``: physics steps per second of raw ``mj_step``, MyoSuite's env and our VecEnv, in one run.
+
+All runs use random excitations held for a control step (10 physics steps) and reset fallen bodies to
+MyoSuite's initial keyframe, so all of them see the same kind of states (falling bodies with contacts).
+Our VecEnv carries a different random design in every env.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from collections.abc import Callable, Sequence
+
+import mujoco
+import numpy as np
+import torch
+
+from coevo.errors import InputError
+from coevo.morphology.triad import LOWER, UPPER, MuscleParams
+from coevo.sim.myoleg import load_model
+from coevo.sim.task import TaskConfig
+from coevo.sim.terrain import TERRAINS, apply_terrain, check_terrain
+from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
+
+
+def _timed(step: Callable[[], int], seconds: float) -> float:
+    """Run ``step`` (returning physics steps done) for ``seconds`` after a short warm-up; physics steps/s."""
+    warm = time.perf_counter() + min(0.3, seconds / 5)
+    while time.perf_counter() < warm:
+        step()
+    done, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        done += step()
+    return done / (time.perf_counter() - start)
+
+
+def bench_raw(terrain: str, seconds: float, frame_skip: int = 10) -> float:
+    """Raw ``mj_step`` on one MyoLeg model: the physical limit of one core."""
+    model = load_model()
+    rng = np.random.default_rng(0)
+    apply_terrain(model, terrain, rng)
+    data = mujoco.MjData(model)
+    cfg = TaskConfig()
+    key = cfg.reset_keyframe
+    mujoco.mj_resetDataKeyframe(model, data, key)
+
+    def step() -> int:
+        data.ctrl[:] = rng.uniform(0, 1, model.nu)
+        mujoco.mj_step(model, data, frame_skip)
+        # The VecEnv's termination (COM height, root tilt), so both spend their time in the same states.
+        quat = data.qpos[3:7]
+        if data.subtree_com[0, 2] < cfg.min_height or abs(1 - 2 * (quat[2] ** 2 + quat[3] ** 2)) > cfg.max_rot:
+            mujoco.mj_resetDataKeyframe(model, data, key)
+        return frame_skip
+
+    return _timed(step, seconds)
+
+
+def bench_myosuite(terrain: str, seconds: float) -> float:
+    """MyoSuite's own ``env.step`` (gym.make, with its wrappers)."""
+    import gymnasium as gym
+    import myosuite  # noqa: F401  (registers the envs)
+
+    env = gym.make(TERRAINS[terrain])
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    frame_skip = env.unwrapped.frame_skip if hasattr(env.unwrapped, "frame_skip") else 10
+
+    def step() -> int:
+        _, _, term, trunc, _ = env.step(rng.uniform(0, 1, 80).astype(np.float32))
+        if term or trunc:
+            env.reset()
+        return frame_skip
+
+    rate = _timed(step, seconds)
+    env.close()
+    return rate
+
+
+def bench_vecenv(terrain: str, num_envs: int, threads: int, seconds: float) -> float:
+    """Our VecEnv with a random design per env, random actions, observations and rewards included."""
+    env = MyoLegVecEnv(terrain, SimConfig(num_envs=num_envs, threads=threads))
+    rng = np.random.default_rng(0)
+    env.set_designs(rng.uniform(LOWER, UPPER, size=(num_envs, env.num_actions, 3)), now=True)
+    frame_skip = env.task_cfg.frame_skip
+
+    def step() -> int:
+        env.step(torch.rand(num_envs, env.num_actions))
+        return num_envs * frame_skip
+
+    rate = _timed(step, seconds)
+    env.close()
+    return rate
+
+
+def bench_mujoco_batch(terrain: str, num_envs: int, threads: int, seconds: float) -> float:
+    """The candidate we did not choose: ``mujoco.batch.Batch`` with per-sim parameter rows (physics only)."""
+    from mujoco import batch as mjbatch
+
+    model = load_model()
+    rng = np.random.default_rng(0)
+    apply_terrain(model, terrain, rng)
+    b = mjbatch.Batch(model, nsim=num_envs, nthread=threads)
+    gain, bias = MuscleParams(model).rows(rng.uniform(LOWER, UPPER, size=(num_envs, model.nu, 3)))
+    b.expand("actuator_gainprm")[:] = gain
+    b.expand("actuator_biasprm")[:] = bias
+    key = TaskConfig().reset_keyframe
+    b.reset(keyframe=key)
+    ctrl, qpos = b.bind("ctrl"), b.bind("qpos")
+
+    def step() -> int:
+        ctrl[:] = rng.uniform(0, 1, (num_envs, model.nu))
+        b.step(nstep=10, stage=mujoco.mjtStage.mjSTAGE_VEL)
+        fallen = np.flatnonzero(qpos[:, 2] < 0.9)  # root height, close to the COM criterion
+        if len(fallen):
+            b.reset(ids=fallen, keyframe=key)
+        return num_envs * 10
+
+    return _timed(step, seconds)
+
+
+def run_sim_bench(
+    envs: Sequence[int] = (1, 16, 64), threads: Sequence[int] = (1, 2), seconds: float = 3.0, task: str = "walk"
+) -> tuple[dict, str]:
+    """Measure everything in one run; return (figures, printable table)."""
+    check_terrain(task)
+    if any(n < 1 for n in envs) or any(t < 1 for t in threads) or seconds <= 0:
+        raise InputError("--envs and --threads must be >= 1 and --seconds > 0")
+    torch.set_num_threads(1)
+    rows: list[tuple[str, int, int, float]] = []
+    raw = bench_raw(task, seconds)
+    rows.append(("raw mj_step", 1, 1, raw))
+    myo = bench_myosuite(task, seconds)
+    rows.append(("MyoSuite env.step", 1, 1, myo))
+    ours: dict[tuple[int, int], float] = {}
+    for n in envs:
+        for t in threads:
+            ours[(n, t)] = bench_vecenv(task, n, t, seconds)
+            rows.append(("coevo VecEnv", n, t, ours[(n, t)]))
+    batch: dict[tuple[int, int], float] = {}
+    for t in threads:
+        n = 16
+        batch[(n, t)] = bench_mujoco_batch(task, n, t, seconds)
+        rows.append(("mujoco.batch.Batch (physics only)", n, t, batch[(n, t)]))
+    big = max(envs)
+    t1, t2 = min(threads), max(threads)
+    ratios = {
+        "vecenv_1thread_over_raw": ours[(big, t1)] / raw,
+        "vecenv_per_core_over_raw": ours[(big, t2)] / t2 / raw,
+        "vecenv_1thread_over_myosuite": ours[(big, t1)] / myo,
+        "vecenv_threads_speedup": ours[(big, t2)] / ours[(big, t1)],
+        "batch_1thread_over_raw": batch[(16, t1)] / raw,
+    }
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.system()}"
+    figures = {
+        "task": task,
+        "machine": machine,
+        "seconds": seconds,
+        "rows": [{"what": w, "envs": n, "threads": t, "physics_steps_per_s": r} for w, n, t, r in rows],
+        "ratios": ratios,
+    }
+    lines = [
+        f"coevo bench sim — task {task}, {machine}, {seconds:g} s per row, physics steps/s",
+        f"{'what':<36}{'envs':>6}{'threads':>9}{'steps/s':>12}{'× raw':>8}",
+    ]
+    lines += [f"{w:<36}{n:>6}{t:>9}{r:>12.0f}{r / raw:>8.2f}" for w, n, t, r in rows]
+    lines.append(
+        f"VecEnv N={big}: 1 thread / raw {ratios['vecenv_1thread_over_raw']:.2f}, per core at {t2} threads / raw "
+        f"{ratios['vecenv_per_core_over_raw']:.2f}, / MyoSuite {ratios['vecenv_1thread_over_myosuite']:.2f}, "
+        f"{t1}→{t2} threads ×{ratios['vecenv_threads_speedup']:.2f}"
+    )
+    return figures, "\n".join(lines)

@@ -1,0 +1,218 @@
+"""MyoLeg walking as an rsl-rl 5.5.1 ``VecEnv``, one design (body) per env.
+
+Observation groups (a ``TensorDict``):
+
+- ``policy``: MyoSuite's 403-value walking observation (see :data:`coevo.sim.task.OBS_KEYS`);
+- ``design``: the body the env carries, the per-muscle triads (σ, ν, κ) as (θ − 1) / max(hi − 1, 1 − lo) of
+  each parameter's box (240 values in [-1, 1], 0 = the unmodified body).
+
+``step`` returns rewards (N,), dones (N,) and ``extras`` with ``time_outs`` (N,) and ``log``: per finished
+episode its return, length and summed reward terms (``Episode/...``), and the count of diverged simulations
+(``Sim/diverged``). Finished envs are reset inside ``step`` and take the design set for them with
+:meth:`MyoLegVecEnv.set_designs` (the SDE design policy sets a new body each episode; a sweep worker one body
+for all envs). A simulation that diverges (NaN/inf state, MuJoCo instability warning) ends its episode with
+reward 0 — never a NaN — is reset and is counted in ``extras["log"]["Sim/diverged"]`` and
+:attr:`MyoLegVecEnv.diverged_total`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+
+import mujoco
+import numpy as np
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from coevo.config import option
+from coevo.errors import InputError
+from coevo.morphology.triad import LOWER, UPPER, clip_triads
+from coevo.sim.batch import SimBatch
+from coevo.sim.myoleg import load_model
+from coevo.sim.task import RewardWeights, TaskConfig, WalkTask
+
+# Scales the design observation so that the unmodified body is 0 and the box fits in [-1, 1].
+_DESIGN_SCALE = np.maximum(UPPER - 1.0, 1.0 - LOWER)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The simulation batch."""
+
+    num_envs: int = option(16, "simulations in the batch", ge=1)
+    threads: int = option(1, "threads stepping them (MuJoCo releases the GIL)", ge=1)
+    seed: int = option(0, "env i draws its terrains from seed + i", ge=0)
+
+
+class MyoLegVecEnv(VecEnv):
+    """N MyoLeg walking simulations, each with its own muscle design, behind rsl-rl's VecEnv contract."""
+
+    def __init__(
+        self,
+        terrain: str = "walk",
+        sim: SimConfig | None = None,
+        task: TaskConfig | None = None,
+        model: mujoco.MjModel | None = None,
+        device: str = "cpu",
+        designs: np.ndarray | None = None,
+    ) -> None:
+        """Build the batch; ``designs`` (n_muscles, 3) or (N, n_muscles, 3) are the first episodes' bodies."""
+        self.sim_cfg = sim or SimConfig()
+        self.task_cfg = task or TaskConfig()
+        model = model if model is not None else load_model()
+        self.batch = SimBatch(
+            model,
+            self.sim_cfg.num_envs,
+            terrain,
+            self.sim_cfg.threads,
+            self.sim_cfg.seed,
+            self.task_cfg.random_terrain_scale,
+        )
+        if self.task_cfg.reset_keyframe >= model.nkey:
+            raise InputError(
+                f"task.reset_keyframe {self.task_cfg.reset_keyframe}: the model has {model.nkey} keyframes"
+            )
+        self.task = WalkTask(model, self.task_cfg, terrain)
+        self.muscle_names = self.batch.params.muscle_names
+        self.num_envs = self.sim_cfg.num_envs
+        self.num_actions = model.nu
+        self.max_episode_length = self.task_cfg.max_episode_steps
+        self.device = device
+        self.cfg = {"terrain": terrain, "sim": self.sim_cfg, "task": self.task_cfg}
+        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
+        self._next_designs = np.ones((self.num_envs, model.nu, 3))
+        self._return = np.zeros(self.num_envs)
+        self._terms = {f.name: np.zeros(self.num_envs) for f in fields(RewardWeights)}
+        self.diverged_total = 0
+        if designs is not None:
+            self.set_designs(designs)
+        self.reset()
+
+    # -- designs -------------------------------------------------------------------------------------------
+    def set_designs(
+        self, triads: np.ndarray, env_ids: Sequence[int] | np.ndarray | None = None, now: bool = False
+    ) -> None:
+        """Set the body of ``env_ids`` (all by default) from their next reset, or at once with ``now=True``.
+
+        ``triads`` is (n_muscles, 3) for one body for all, or (len(env_ids), n_muscles, 3); it must lie in the
+        box (designs come decoded and clipped from a design space). ``now`` also resets those envs.
+        """
+        ids = np.arange(self.num_envs) if env_ids is None else np.asarray(env_ids, dtype=int)
+        triads = np.asarray(triads, dtype=float)
+        if triads.ndim == 2:
+            triads = np.broadcast_to(triads, (len(ids), *triads.shape))
+        if triads.shape != (len(ids), self.num_actions, 3):
+            raise InputError(f"designs must have shape ({len(ids)}, {self.num_actions}, 3), got {triads.shape}")
+        clip_triads(triads, self.muscle_names, strict=True)
+        self._next_designs[ids] = triads
+        if now:
+            self._reset_envs(ids)
+            self._obs = self._observe()
+
+    @property
+    def designs(self) -> np.ndarray:
+        """(N, n_muscles, 3) the body each env carries now."""
+        return self.batch.triads.copy()
+
+    # -- VecEnv --------------------------------------------------------------------------------------------
+    def reset(self) -> TensorDict:
+        """Reset every env (applying pending designs) and return the observations."""
+        self._reset_envs(np.arange(self.num_envs))
+        self._obs = self._observe()
+        return self._obs
+
+    def get_observations(self) -> TensorDict:
+        """The current observations."""
+        return self._obs
+
+    def _reset_envs(self, ids: np.ndarray) -> None:
+        self.batch.set_designs(self._next_designs[ids], ids)
+        self.batch.reset(ids, self.task_cfg.reset_keyframe)
+        self.episode_length_buf[torch.as_tensor(ids, dtype=torch.long)] = 0
+        self._return[ids] = 0.0
+        for v in self._terms.values():
+            v[ids] = 0.0
+
+    def _observe(self) -> TensorDict:
+        state = self.batch.gather()
+        obs, _ = self.task.observe(state, self.episode_length_buf.cpu().numpy())
+        return self._group(obs)
+
+    def _group(self, obs: np.ndarray) -> TensorDict:
+        design = (self.batch.triads - 1.0) / _DESIGN_SCALE
+        return TensorDict(
+            {
+                "policy": torch.as_tensor(obs, device=self.device),
+                "design": torch.as_tensor(design.reshape(self.num_envs, -1), dtype=torch.float32, device=self.device),
+            },
+            batch_size=[self.num_envs],
+            device=self.device,
+        )
+
+    def _check_actions(self, actions: torch.Tensor | np.ndarray) -> np.ndarray:
+        a = actions.detach().cpu().numpy() if isinstance(actions, torch.Tensor) else np.asarray(actions)
+        if a.shape != (self.num_envs, self.num_actions):
+            raise InputError(f"actions must have shape ({self.num_envs}, {self.num_actions}), got {tuple(a.shape)}")
+        finite = np.isfinite(a)
+        if not finite.all():
+            env, muscle = np.argwhere(~finite)[0]
+            raise InputError(
+                f"action is not finite: env {env}, muscle {self.muscle_names[muscle]!r} is {a[env, muscle]}"
+            )
+        # As MyoSuite (normalize_act with muscles): excitations are the actions clipped to [0, 1].
+        return np.clip(a.astype(np.float64), 0.0, 1.0)
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """Apply excitations (N, nu) for one control step; reset finished envs inside."""
+        ctrl = self._check_actions(actions)
+        self.batch.step(ctrl, self.task_cfg.frame_skip)
+        self.episode_length_buf += 1
+        steps = self.episode_length_buf.cpu().numpy()
+        state = self.batch.gather()
+        diverged = self.batch.diverged(state)
+        if diverged.any():
+            # Never hand NaN/inf to the task functions or the learner: those rows are replaced before use.
+            for k in state:
+                state[k][diverged] = 0.0
+        obs, quantities = self.task.observe(state, steps)
+        terminated = self.task.terminated(state, quantities) & ~diverged
+        terms = self.task.reward_terms(state, quantities, terminated)
+        reward = np.where(diverged, 0.0, self.task.reward(terms))
+        time_outs = (steps >= self.max_episode_length) & ~terminated & ~diverged
+        dones = terminated | time_outs | diverged
+
+        self._return += reward
+        for k, v in terms.items():
+            v = np.where(diverged, 0.0, v)
+            self._terms[k] += v
+        log: dict[str, torch.Tensor] = {"Sim/diverged": torch.tensor(float(diverged.sum()))}
+        done_ids = np.flatnonzero(dones)
+        if len(done_ids):
+            log["Episode/return"] = torch.as_tensor(self._return[done_ids])
+            log["Episode/length"] = torch.as_tensor(steps[done_ids].astype(float))
+            log["Episode/fell"] = torch.as_tensor(terminated[done_ids].astype(float))
+            for k, v in self._terms.items():
+                log[f"Episode/{k}"] = torch.as_tensor(v[done_ids])
+            self._reset_envs(done_ids)
+            fresh = self.batch.gather()
+            fresh_obs, _ = self.task.observe({k: v[done_ids] for k, v in fresh.items()}, np.zeros(len(done_ids)))
+            obs[done_ids] = fresh_obs
+        self.diverged_total += int(diverged.sum())
+        self._obs = self._group(obs)
+        extras = {
+            "time_outs": torch.as_tensor(time_outs, device=self.device),
+            "log": log,
+            "diverged": torch.as_tensor(diverged, device=self.device),
+        }
+        return (
+            self._obs,
+            torch.as_tensor(reward, dtype=torch.float32, device=self.device),
+            torch.as_tensor(dones, device=self.device),
+            extras,
+        )
+
+    def close(self) -> None:
+        """Release the thread pool."""
+        self.batch.close()
