@@ -11,6 +11,7 @@ import os
 import platform
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
 import numpy as np
@@ -35,26 +36,31 @@ def _timed(step: Callable[[], int], seconds: float) -> float:
     return done / (time.perf_counter() - start)
 
 
-def bench_raw(terrain: str, seconds: float, frame_skip: int = 10) -> float:
-    """Raw ``mj_step`` on one MyoLeg model: the physical limit of one core."""
-    model = load_model()
-    rng = np.random.default_rng(0)
-    apply_terrain(model, terrain, rng)
-    data = mujoco.MjData(model)
+def bench_raw(terrain: str, seconds: float, threads: int = 1, frame_skip: int = 10) -> float:
+    """Raw ``mj_step`` on MyoLeg, one independent sim per thread: the physical limit of ``threads`` cores."""
     cfg = TaskConfig()
     key = cfg.reset_keyframe
-    mujoco.mj_resetDataKeyframe(model, data, key)
+    sims = []
+    for i in range(threads):
+        model = load_model()
+        apply_terrain(model, terrain, np.random.default_rng(i))
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, key)
+        sims.append((model, data, np.random.default_rng(i)))
 
-    def step() -> int:
+    def advance(sim: tuple[mujoco.MjModel, mujoco.MjData, np.random.Generator]) -> None:
+        model, data, rng = sim
         data.ctrl[:] = rng.uniform(0, 1, model.nu)
         mujoco.mj_step(model, data, frame_skip)
         # The VecEnv's termination (COM height, root tilt), so both spend their time in the same states.
         quat = data.qpos[3:7]
         if data.subtree_com[0, 2] < cfg.min_height or abs(1 - 2 * (quat[2] ** 2 + quat[3] ** 2)) > cfg.max_rot:
             mujoco.mj_resetDataKeyframe(model, data, key)
-        return frame_skip
 
-    return _timed(step, seconds)
+    if threads == 1:
+        return _timed(lambda: advance(sims[0]) or frame_skip, seconds)
+    with ThreadPoolExecutor(threads) as pool:
+        return _timed(lambda: len(list(pool.map(advance, sims))) * frame_skip, seconds)
 
 
 def bench_myosuite(terrain: str, seconds: float) -> float:
@@ -129,8 +135,10 @@ def run_sim_bench(
         raise InputError("--envs and --threads must be >= 1 and --seconds > 0")
     torch.set_num_threads(1)
     rows: list[tuple[str, int, int, float]] = []
-    raw = bench_raw(task, seconds)
-    rows.append(("raw mj_step", 1, 1, raw))
+    raws = {t: bench_raw(task, seconds, t) for t in threads}
+    raw = raws[min(threads)]
+    for t, r in raws.items():
+        rows.append(("raw mj_step (one sim per thread)", t, t, r))
     myo = bench_myosuite(task, seconds)
     rows.append(("MyoSuite env.step", 1, 1, myo))
     ours: dict[tuple[int, int], float] = {}
@@ -147,7 +155,7 @@ def run_sim_bench(
     t1, t2 = min(threads), max(threads)
     ratios = {
         "vecenv_1thread_over_raw": ours[(big, t1)] / raw,
-        "vecenv_per_core_over_raw": ours[(big, t2)] / t2 / raw,
+        "vecenv_over_raw_same_threads": ours[(big, t2)] / raws[t2],
         "vecenv_1thread_over_myosuite": ours[(big, t1)] / myo,
         "vecenv_threads_speedup": ours[(big, t2)] / ours[(big, t1)],
         "batch_1thread_over_raw": batch[(16, t1)] / raw,
@@ -162,12 +170,12 @@ def run_sim_bench(
     }
     lines = [
         f"coevo bench sim — task {task}, {machine}, {seconds:g} s per row, physics steps/s",
-        f"{'what':<36}{'envs':>6}{'threads':>9}{'steps/s':>12}{'× raw':>8}",
+        f"{'what':<38}{'envs':>6}{'threads':>9}{'steps/s':>12}{'× raw':>8}",
     ]
-    lines += [f"{w:<36}{n:>6}{t:>9}{r:>12.0f}{r / raw:>8.2f}" for w, n, t, r in rows]
+    lines += [f"{w:<38}{n:>6}{t:>9}{r:>12.0f}{r / raw:>8.2f}" for w, n, t, r in rows]
     lines.append(
-        f"VecEnv N={big}: 1 thread / raw {ratios['vecenv_1thread_over_raw']:.2f}, per core at {t2} threads / raw "
-        f"{ratios['vecenv_per_core_over_raw']:.2f}, / MyoSuite {ratios['vecenv_1thread_over_myosuite']:.2f}, "
-        f"{t1}→{t2} threads ×{ratios['vecenv_threads_speedup']:.2f}"
+        f"VecEnv N={big}: {t1} thread / raw {ratios['vecenv_1thread_over_raw']:.2f}; {t2} threads / raw at {t2} "
+        f"{ratios['vecenv_over_raw_same_threads']:.2f}; {t1} thread / MyoSuite "
+        f"{ratios['vecenv_1thread_over_myosuite']:.2f}; {t1}→{t2} threads ×{ratios['vecenv_threads_speedup']:.2f}"
     )
     return figures, "\n".join(lines)
