@@ -6,10 +6,10 @@ so there is no Python loop per physics step — on a pool of threads (MuJoCo rel
 position/velocity/actuation stages only, which is what observations need: the same numbers as MyoSuite's
 trailing full ``mj_forward`` at about 60 % of its cost (the constraint solver is skipped).
 
-Why not ``mujoco.batch.Batch`` or ``mujoco.rollout``: both were measured (README, Performance). ``rollout``
-is open-loop over a fixed control sequence, so a closed-loop policy would pay a state copy per env and
-step; ``Batch`` keeps per-sim parameter rows, but its derived fields come back as copies and it ran at
-0.84× raw ``mj_step`` on one thread here, below the target. A thread pool over per-env models keeps the
+Why not ``mujoco.batch.Batch`` or ``mujoco.rollout`` (both measured by ``coevo bench sim``): ``rollout`` is
+open-loop over a fixed control sequence, so a closed-loop policy would pay a state copy per env and step.
+``Batch`` steps per-sim parameter rows as fast as raw ``mj_step``, but a height field is asset data it cannot
+expand, so per-env rough terrains would need a model per sim. A thread pool over per-env models keeps the
 simulation MuJoCo's own, bit-identical to a plain loop, and lets every env carry its own height field.
 """
 

@@ -17,14 +17,18 @@ reward 0 — never a NaN — is reset and is counted in ``extras["log"]["Sim/div
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 import mujoco
 import numpy as np
 import torch
-from rsl_rl.env import VecEnv
-from tensordict import TensorDict
+
+# rsl-rl imports GitPython, which fails on a machine without git unless told to stay quiet.
+os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
+from rsl_rl.env import VecEnv  # noqa: E402
+from tensordict import TensorDict  # noqa: E402
 
 from coevo.config import option
 from coevo.errors import InputError
