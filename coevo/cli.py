@@ -92,8 +92,7 @@ def cmd_design(args: argparse.Namespace) -> None:
     space = make_space(cfg.design, names)
     z = _parse_z(args.z, space.dim)
     decoded = space.decode(z)
-    first = [idx[0] for idx in space.groups.members]
-    group_triads = decoded.triads[first]
+    group_triads = decoded.triads[space.groups.representatives]
     figures = {
         **space.describe(),
         "latent_lower": space.lower.tolist(),

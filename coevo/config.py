@@ -209,20 +209,6 @@ def write_config(obj: Any, path: str | Path) -> Path:
     return path
 
 
-def describe(cls: type) -> list[tuple[str, str, Any]]:
-    """(dotted key, help, default) for every field of a config class, for docs and ``--help``."""
-    rows = []
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        tp = hints[f.name]
-        if dataclasses.is_dataclass(tp):
-            rows += [(f"{f.name}.{k}", h, d) for k, h, d in describe(tp)]
-        else:
-            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-            rows.append((f.name, f.metadata.get("help", ""), default))
-    return rows
-
-
 def section(cls: type[T]) -> T:
     """A nested config section with all defaults (a dataclass field default factory)."""
     return dataclasses.field(default_factory=cls)

@@ -52,8 +52,7 @@ def test_every_in_box_design_of_the_subspace_is_reachable(small_basis, muscle_na
             continue
         # Box corners are the hardest case: their projections must lie inside the latent bounds.
         corners = np.where(rng.random((500, 80, 3)) < 0.5, LOWER, UPPER)
-        first = [m[0] for m in space.groups.members]
-        corners = space.groups.expand(corners[:, first, :])  # tied muscles share values
+        corners = space.groups.expand(corners[:, space.groups.representatives, :])  # tied muscles share values
         z = space.encode(corners)
         assert (z >= space.lower - 1e-9).all() and (z <= space.upper + 1e-9).all()
         # Designs of the subspace inside the box decode back to themselves from within the bounds.

@@ -125,8 +125,7 @@ class DesignSpace:
         triads = self.groups.expand(self.group_values(z))
         clipped: Clipped = clip_triads(triads, self.muscle_names, strict=self.strict)
         # Report clipping per group parameter, not per muscle, so tied muscles don't count twice.
-        first = [idx[0] for idx in self.groups.members]
-        excess = clipped.excess[..., first, :]
+        excess = clipped.excess[..., self.groups.representatives, :]
         return Decoded(z, clipped.triads, excess.sum(axis=(-1, -2)), excess.max(axis=(-1, -2), initial=0.0))
 
     def encode(self, triads: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -73,13 +74,18 @@ class SymmetryGroups:
         """Number of muscles."""
         return len(self.muscle_names)
 
-    @property
+    @cached_property
     def group_of(self) -> np.ndarray:
         """(n_muscles,) index of each muscle's group."""
         out = np.empty(self.n_muscles, dtype=int)
         for g, idx in enumerate(self.members):
             out[list(idx)] = g
         return out
+
+    @cached_property
+    def representatives(self) -> list[int]:
+        """One muscle index per group (its first member): per-muscle values of tied muscles are equal there."""
+        return [idx[0] for idx in self.members]
 
     def expand(self, group_values: np.ndarray) -> np.ndarray:
         """Per-group values (..., n_groups, P) → per-muscle values (..., n_muscles, P)."""
