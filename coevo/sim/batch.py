@@ -110,9 +110,10 @@ class SimBatch:
         for f in [self._pool.submit(self._step_chunk, c, ctrl, nstep) for c in self._chunks]:
             f.result()
 
-    def gather(self) -> dict[str, np.ndarray]:
-        """Current state and derived quantities of every env, as (N, ...) arrays."""
-        return {name: np.stack([getattr(d, name) for d in self.datas]) for name in self.FIELDS}
+    def gather(self, env_ids: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Current state and derived quantities of ``env_ids`` (default all), as (len, ...) arrays."""
+        datas = self.datas if env_ids is None else [self.datas[i] for i in env_ids]
+        return {name: np.stack([getattr(d, name) for d in datas]) for name in self.FIELDS}
 
     def diverged(self, state: dict[str, np.ndarray]) -> np.ndarray:
         """(N,) envs whose simulation went unstable: MuJoCo's bad-state warnings or non-finite state/activation.

@@ -200,8 +200,7 @@ class MyoLegVecEnv(VecEnv):
             for k, v in self._terms.items():
                 log[f"Episode/{k}"] = torch.as_tensor(v[done_ids])
             self._reset_envs(done_ids)
-            fresh = self.batch.gather()
-            fresh_obs, _ = self.task.observe({k: v[done_ids] for k, v in fresh.items()}, np.zeros(len(done_ids)))
+            fresh_obs, _ = self.task.observe(self.batch.gather(done_ids), np.zeros(len(done_ids)))
             obs[done_ids] = fresh_obs
         self.diverged_total += int(diverged.sum())
         self._obs = self._group(obs)
