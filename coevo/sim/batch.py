@@ -113,7 +113,14 @@ class SimBatch:
     def gather(self, env_ids: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """Current state and derived quantities of ``env_ids`` (default all), as (len, ...) arrays."""
         datas = self.datas if env_ids is None else [self.datas[i] for i in env_ids]
-        return {name: np.stack([getattr(d, name) for d in datas]) for name in self.FIELDS}
+        out = {}
+        for name in self.FIELDS:
+            first = getattr(datas[0], name)
+            arr = np.empty((len(datas), *first.shape))
+            for j, d in enumerate(datas):  # row assignment: several times cheaper than np.stack for small N
+                arr[j] = getattr(d, name)
+            out[name] = arr
+        return out
 
     def diverged(self, state: dict[str, np.ndarray]) -> np.ndarray:
         """(N,) envs whose simulation went unstable: MuJoCo's bad-state warnings or non-finite state/activation.
@@ -121,8 +128,9 @@ class SimBatch:
         MuJoCo resets a sim whose accelerations blow up and raises a warning, so the warning counters
         (zeroed by our reset) are checked as well as finiteness.
         """
-        bad = ~(
-            np.isfinite(state["qpos"]).all(1) & np.isfinite(state["qvel"]).all(1) & np.isfinite(state["act"]).all(1)
-        )
-        warned = np.array([any(d.warning[w].number > 0 for w in _DIVERGED) for d in self.datas])
-        return bad | warned
+        finite = np.isfinite(state["qpos"].sum(1) + state["qvel"].sum(1) + state["act"].sum(1))
+        warned = [
+            d.warning[_DIVERGED[0]].number + d.warning[_DIVERGED[1]].number + d.warning[_DIVERGED[2]].number > 0
+            for d in self.datas
+        ]
+        return ~finite | np.array(warned)

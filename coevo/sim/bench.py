@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import platform
+import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -135,22 +136,20 @@ def run_sim_bench(
         raise InputError("--envs and --threads must be >= 1 and --seconds > 0")
     torch.set_num_threads(1)
     rows: list[tuple[str, int, int, float]] = []
-    raws = {t: bench_raw(task, seconds, t) for t in threads}
+
+    def measured(what: str, n: int, t: int, rate: float) -> float:
+        rows.append((what, n, t, rate))
+        print(f"bench: {what}, {n} envs, {t} threads: {rate:.0f} physics steps/s", file=sys.stderr, flush=True)
+        return rate
+
+    raws = {t: measured("raw mj_step (one sim per thread)", t, t, bench_raw(task, seconds, t)) for t in threads}
     raw = raws[min(threads)]
-    for t, r in raws.items():
-        rows.append(("raw mj_step (one sim per thread)", t, t, r))
-    myo = bench_myosuite(task, seconds)
-    rows.append(("MyoSuite env.step", 1, 1, myo))
-    ours: dict[tuple[int, int], float] = {}
-    for n in envs:
-        for t in threads:
-            ours[(n, t)] = bench_vecenv(task, n, t, seconds)
-            rows.append(("coevo VecEnv", n, t, ours[(n, t)]))
-    batch: dict[tuple[int, int], float] = {}
-    for t in threads:
-        n = 16
-        batch[(n, t)] = bench_mujoco_batch(task, n, t, seconds)
-        rows.append(("mujoco.batch.Batch (physics only)", n, t, batch[(n, t)]))
+    myo = measured("MyoSuite env.step", 1, 1, bench_myosuite(task, seconds))
+    ours = {(n, t): measured("coevo VecEnv", n, t, bench_vecenv(task, n, t, seconds)) for n in envs for t in threads}
+    batch = {
+        (16, t): measured("mujoco.batch.Batch (physics only)", 16, t, bench_mujoco_batch(task, 16, t, seconds))
+        for t in threads
+    }
     big = max(envs)
     t1, t2 = min(threads), max(threads)
     ratios = {

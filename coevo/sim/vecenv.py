@@ -133,6 +133,8 @@ class MyoLegVecEnv(VecEnv):
 
     def _reset_envs(self, ids: np.ndarray) -> None:
         self.batch.set_designs(self._next_designs[ids], ids)
+        design = (self.batch.triads - 1.0) / _DESIGN_SCALE  # changes only here, so computed only here
+        self._design_obs = torch.as_tensor(design.reshape(self.num_envs, -1), dtype=torch.float32, device=self.device)
         self.batch.reset(ids, self.task_cfg.reset_keyframe)
         self.episode_length_buf[torch.as_tensor(ids, dtype=torch.long)] = 0
         self._return[ids] = 0.0
@@ -145,12 +147,8 @@ class MyoLegVecEnv(VecEnv):
         return self._group(obs)
 
     def _group(self, obs: np.ndarray) -> TensorDict:
-        design = (self.batch.triads - 1.0) / _DESIGN_SCALE
         return TensorDict(
-            {
-                "policy": torch.as_tensor(obs, device=self.device),
-                "design": torch.as_tensor(design.reshape(self.num_envs, -1), dtype=torch.float32, device=self.device),
-            },
+            {"policy": torch.as_tensor(obs, device=self.device), "design": self._design_obs},
             batch_size=[self.num_envs],
             device=self.device,
         )
