@@ -151,7 +151,9 @@ def cmd_bench(args: argparse.Namespace) -> None:
     """Benchmarks (see ``coevo bench sim``)."""
     from coevo.sim.bench import run_sim_bench
 
-    figures, text = run_sim_bench(envs=args.envs, threads=args.threads, seconds=args.seconds, task=args.task)
+    figures, text = run_sim_bench(
+        envs=args.envs, threads=args.threads, seconds=args.seconds, task=args.task, rounds=args.rounds
+    )
     _emit(args, figures, text)
 
 
@@ -193,7 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("what", choices=["sim"], help="what to benchmark")
     p.add_argument("--envs", type=int, nargs="+", default=[1, 16, 64], help="batch sizes N")
     p.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
-    p.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
+    p.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
+    p.add_argument("--rounds", type=int, default=3, help="rounds over all rows; each row keeps its best")
     p.add_argument("--task", default="walk", help="terrain of the VecEnv")
     _common(p, config=False)
     return parser

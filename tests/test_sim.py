@@ -248,6 +248,6 @@ def test_bench_json():
     assert out.returncode == 0, out.stderr
     fig = json.loads(out.stdout)
     whats = {r["what"] for r in fig["rows"]}
-    assert {"raw mj_step (one sim per thread)", "MyoSuite env.step", "coevo VecEnv"} <= whats
+    assert {"raw mj_step (same bodies)", "MyoSuite env.step", "coevo VecEnv"} <= whats
     assert all(r["physics_steps_per_s"] > 0 for r in fig["rows"])
     assert set(fig["ratios"]) >= {"vecenv_1thread_over_raw", "vecenv_threads_speedup"}

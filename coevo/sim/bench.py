@@ -2,11 +2,13 @@
 
 All runs use random excitations held for a control step (10 physics steps) and reset fallen bodies to
 MyoSuite's initial keyframe, so all of them see the same kind of states (falling bodies with contacts).
-Our VecEnv carries a different random design in every env.
+Raw ``mj_step``, our VecEnv and ``mujoco.batch`` simulate the same random in-box bodies (a body's parameters
+change the cost of a step by a few per cent); MyoSuite's env has its own, unmodified body.
 """
 
 from __future__ import annotations
 
+import copy
 import os
 import platform
 import sys
@@ -37,31 +39,40 @@ def _timed(step: Callable[[], int], seconds: float) -> float:
     return done / (time.perf_counter() - start)
 
 
-def bench_raw(terrain: str, seconds: float, threads: int = 1, frame_skip: int = 10) -> float:
-    """Raw ``mj_step`` on MyoLeg, one independent sim per thread: the physical limit of ``threads`` cores."""
+def random_designs(num_envs: int, n_muscles: int, seed: int = 0) -> np.ndarray:
+    """The bodies every benchmark row simulates: a uniform random design in the box per env."""
+    return np.random.default_rng(seed).uniform(LOWER, UPPER, size=(num_envs, n_muscles, 3))
+
+
+def bench_raw(terrain: str, seconds: float, threads: int = 1, num_envs: int = 16, frame_skip: int = 10) -> float:
+    """Raw ``mj_step`` over the same random bodies, split over ``threads``: the physical limit of that many cores."""
     cfg = TaskConfig()
     key = cfg.reset_keyframe
+    base = load_model()
+    params = MuscleParams(base)
     sims = []
-    for i in range(threads):
-        model = load_model()
+    for i, triads in enumerate(random_designs(num_envs, base.nu)):
+        model = copy.copy(base)
+        params.apply(model, triads)
         apply_terrain(model, terrain, np.random.default_rng(i))
         data = mujoco.MjData(model)
         mujoco.mj_resetDataKeyframe(model, data, key)
         sims.append((model, data, np.random.default_rng(i)))
+    chunks = [sims[c[0] : c[-1] + 1] for c in np.array_split(np.arange(num_envs), threads) if len(c)]
 
-    def advance(sim: tuple[mujoco.MjModel, mujoco.MjData, np.random.Generator]) -> None:
-        model, data, rng = sim
-        data.ctrl[:] = rng.uniform(0, 1, model.nu)
-        mujoco.mj_step(model, data, frame_skip)
-        # The VecEnv's termination (COM height, root tilt), so both spend their time in the same states.
-        quat = data.qpos[3:7]
-        if data.subtree_com[0, 2] < cfg.min_height or abs(1 - 2 * (quat[2] ** 2 + quat[3] ** 2)) > cfg.max_rot:
-            mujoco.mj_resetDataKeyframe(model, data, key)
+    def advance(chunk: list[tuple[mujoco.MjModel, mujoco.MjData, np.random.Generator]]) -> None:
+        for model, data, rng in chunk:
+            data.ctrl[:] = rng.uniform(0, 1, model.nu)
+            mujoco.mj_step(model, data, frame_skip)
+            # The VecEnv's termination (COM height, root tilt), so both spend their time in the same states.
+            quat = data.qpos[3:7]
+            if data.subtree_com[0, 2] < cfg.min_height or abs(1 - 2 * (quat[2] ** 2 + quat[3] ** 2)) > cfg.max_rot:
+                mujoco.mj_resetDataKeyframe(model, data, key)
 
-    if threads == 1:
-        return _timed(lambda: advance(sims[0]) or frame_skip, seconds)
-    with ThreadPoolExecutor(threads) as pool:
-        return _timed(lambda: len(list(pool.map(advance, sims))) * frame_skip, seconds)
+    if len(chunks) == 1:
+        return _timed(lambda: advance(chunks[0]) or num_envs * frame_skip, seconds)
+    with ThreadPoolExecutor(len(chunks)) as pool:
+        return _timed(lambda: len(list(pool.map(advance, chunks))) and num_envs * frame_skip, seconds)
 
 
 def bench_myosuite(terrain: str, seconds: float) -> float:
@@ -88,8 +99,7 @@ def bench_myosuite(terrain: str, seconds: float) -> float:
 def bench_vecenv(terrain: str, num_envs: int, threads: int, seconds: float) -> float:
     """Our VecEnv with a random design per env, random actions, observations and rewards included."""
     env = MyoLegVecEnv(terrain, SimConfig(num_envs=num_envs, threads=threads))
-    rng = np.random.default_rng(0)
-    env.set_designs(rng.uniform(LOWER, UPPER, size=(num_envs, env.num_actions, 3)), now=True)
+    env.set_designs(random_designs(num_envs, env.num_actions), now=True)
     frame_skip = env.task_cfg.frame_skip
 
     def step() -> int:
@@ -109,7 +119,7 @@ def bench_mujoco_batch(terrain: str, num_envs: int, threads: int, seconds: float
     rng = np.random.default_rng(0)
     apply_terrain(model, terrain, rng)
     b = mjbatch.Batch(model, nsim=num_envs, nthread=threads)
-    gain, bias = MuscleParams(model).rows(rng.uniform(LOWER, UPPER, size=(num_envs, model.nu, 3)))
+    gain, bias = MuscleParams(model).rows(random_designs(num_envs, model.nu))
     b.expand("actuator_gainprm")[:] = gain
     b.expand("actuator_biasprm")[:] = bias
     key = TaskConfig().reset_keyframe
@@ -128,28 +138,46 @@ def bench_mujoco_batch(terrain: str, num_envs: int, threads: int, seconds: float
 
 
 def run_sim_bench(
-    envs: Sequence[int] = (1, 16, 64), threads: Sequence[int] = (1, 2), seconds: float = 3.0, task: str = "walk"
+    envs: Sequence[int] = (1, 16, 64),
+    threads: Sequence[int] = (1, 2),
+    seconds: float = 2.0,
+    task: str = "walk",
+    rounds: int = 3,
 ) -> tuple[dict, str]:
-    """Measure everything in one run; return (figures, printable table)."""
+    """Measure every row, return (figures, printable table).
+
+    Every row is measured ``rounds`` times, interleaved, and keeps its best: the run least disturbed by whatever
+    else the machine is doing.
+    """
     check_terrain(task)
-    if any(n < 1 for n in envs) or any(t < 1 for t in threads) or seconds <= 0:
-        raise InputError("--envs and --threads must be >= 1 and --seconds > 0")
+    if any(n < 1 for n in envs) or any(t < 1 for t in threads) or seconds <= 0 or rounds < 1:
+        raise InputError("--envs, --threads and --rounds must be >= 1 and --seconds > 0")
     torch.set_num_threads(1)
-    rows: list[tuple[str, int, int, float]] = []
-
-    def measured(what: str, n: int, t: int, rate: float) -> float:
-        rows.append((what, n, t, rate))
-        print(f"bench: {what}, {n} envs, {t} threads: {rate:.0f} physics steps/s", file=sys.stderr, flush=True)
-        return rate
-
-    raws = {t: measured("raw mj_step (one sim per thread)", t, t, bench_raw(task, seconds, t)) for t in threads}
+    plan: list[tuple[str, int, int, Callable[[], float]]] = [
+        *[("raw mj_step (same bodies)", 16, t, lambda t=t: bench_raw(task, seconds, t)) for t in threads],
+        ("MyoSuite env.step", 1, 1, lambda: bench_myosuite(task, seconds)),
+        *[("coevo VecEnv", n, t, lambda n=n, t=t: bench_vecenv(task, n, t, seconds)) for n in envs for t in threads],
+        *[
+            ("mujoco.batch.Batch (physics only)", 16, t, lambda t=t: bench_mujoco_batch(task, 16, t, seconds))
+            for t in threads
+        ],
+    ]
+    best: dict[tuple[str, int, int], float] = {}
+    for r in range(rounds):
+        for what, n, t, run in plan:
+            rate = run()
+            best[(what, n, t)] = max(rate, best.get((what, n, t), 0.0))
+            print(
+                f"bench round {r + 1}/{rounds}: {what}, {n} envs, {t} threads: {rate:.0f} physics steps/s",
+                file=sys.stderr,
+                flush=True,
+            )
+    rows = [(what, n, t, best[(what, n, t)]) for what, n, t, _ in plan]
+    raws = {t: best[("raw mj_step (same bodies)", 16, t)] for t in threads}
     raw = raws[min(threads)]
-    myo = measured("MyoSuite env.step", 1, 1, bench_myosuite(task, seconds))
-    ours = {(n, t): measured("coevo VecEnv", n, t, bench_vecenv(task, n, t, seconds)) for n in envs for t in threads}
-    batch = {
-        (16, t): measured("mujoco.batch.Batch (physics only)", 16, t, bench_mujoco_batch(task, 16, t, seconds))
-        for t in threads
-    }
+    myo = best[("MyoSuite env.step", 1, 1)]
+    ours = {(n, t): best[("coevo VecEnv", n, t)] for n in envs for t in threads}
+    batch = {(16, t): best[("mujoco.batch.Batch (physics only)", 16, t)] for t in threads}
     big = max(envs)
     t1, t2 = min(threads), max(threads)
     ratios = {
@@ -164,11 +192,12 @@ def run_sim_bench(
         "task": task,
         "machine": machine,
         "seconds": seconds,
+        "rounds": rounds,
         "rows": [{"what": w, "envs": n, "threads": t, "physics_steps_per_s": r} for w, n, t, r in rows],
         "ratios": ratios,
     }
     lines = [
-        f"coevo bench sim — task {task}, {machine}, {seconds:g} s per row, physics steps/s",
+        f"coevo bench sim — task {task}, {machine}, best of {rounds} × {seconds:g} s per row, physics steps/s",
         f"{'what':<38}{'envs':>6}{'threads':>9}{'steps/s':>12}{'× raw':>8}",
     ]
     lines += [f"{w:<38}{n:>6}{t:>9}{r:>12.0f}{r / raw:>8.2f}" for w, n, t, r in rows]
