@@ -250,4 +250,4 @@ def test_bench_json():
     whats = {r["what"] for r in fig["rows"]}
     assert {"raw mj_step (same bodies)", "MyoSuite env.step", "coevo VecEnv"} <= whats
     assert all(r["physics_steps_per_s"] > 0 for r in fig["rows"])
-    assert set(fig["ratios"]) >= {"vecenv_1thread_over_raw", "vecenv_threads_speedup"}
+    assert set(fig["ratios"]["2"]) >= {"vecenv_1thread_over_raw", "vecenv_threads_speedup", "vecenv_over_myosuite"}

@@ -177,15 +177,17 @@ def run_sim_bench(
     raw = raws[min(threads)]
     myo = best[("MyoSuite env.step", 1, 1)]
     ours = {(n, t): best[("coevo VecEnv", n, t)] for n in envs for t in threads}
-    batch = {(16, t): best[("mujoco.batch.Batch (physics only)", 16, t)] for t in threads}
-    big = max(envs)
     t1, t2 = min(threads), max(threads)
+    # The targets' ratios, for every batch size N (keys of the JSON are N as strings).
     ratios = {
-        "vecenv_1thread_over_raw": ours[(big, t1)] / raw,
-        "vecenv_over_raw_same_threads": ours[(big, t2)] / raws[t2],
-        "vecenv_1thread_over_myosuite": ours[(big, t1)] / myo,
-        "vecenv_threads_speedup": ours[(big, t2)] / ours[(big, t1)],
-        "batch_1thread_over_raw": batch[(16, t1)] / raw,
+        str(n): {
+            "vecenv_1thread_over_raw": ours[(n, t1)] / raw,
+            "vecenv_over_raw_same_threads": ours[(n, t2)] / raws[t2],
+            "vecenv_1thread_over_myosuite": ours[(n, t1)] / myo,
+            "vecenv_over_myosuite": ours[(n, t2)] / myo,
+            "vecenv_threads_speedup": ours[(n, t2)] / ours[(n, t1)],
+        }
+        for n in envs
     }
     machine = f"{platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.system()}"
     figures = {
@@ -202,8 +204,13 @@ def run_sim_bench(
     ]
     lines += [f"{w:<38}{n:>6}{t:>9}{r:>12.0f}{r / raw:>8.2f}" for w, n, t, r in rows]
     lines.append(
-        f"VecEnv N={big}: {t1} thread / raw {ratios['vecenv_1thread_over_raw']:.2f}; {t2} threads / raw at {t2} "
-        f"{ratios['vecenv_over_raw_same_threads']:.2f}; {t1} thread / MyoSuite "
-        f"{ratios['vecenv_1thread_over_myosuite']:.2f}; {t1}→{t2} threads ×{ratios['vecenv_threads_speedup']:.2f}"
+        f"VecEnv ratios: {t1} thread / raw; {t2} threads / raw at {t2}; / MyoSuite at {t1} and {t2} threads; "
+        f"{t1}→{t2} threads"
     )
+    for n, r in ratios.items():
+        lines.append(
+            f"  N={n:>3}: {r['vecenv_1thread_over_raw']:.2f}; {r['vecenv_over_raw_same_threads']:.2f}; "
+            f"{r['vecenv_1thread_over_myosuite']:.2f} and {r['vecenv_over_myosuite']:.2f}; "
+            f"×{r['vecenv_threads_speedup']:.2f}"
+        )
     return figures, "\n".join(lines)
