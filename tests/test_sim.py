@@ -145,7 +145,8 @@ def test_parity_with_myosuite_modified_body(terrain):
     assert _parity(terrain, triads) > 5
 
 
-def test_divergence_is_reset_counted_and_survived():
+def test_divergence_is_reset_counted_and_survived(tmp_path, monkeypatch, caplog):
+    monkeypatch.chdir(tmp_path)
     env = make(n=2)
     env.step(torch.full((2, 80), 0.1))
     env.batch.datas[0].qvel[:] = np.nan
@@ -162,6 +163,9 @@ def test_divergence_is_reset_counted_and_survived():
     obs, rew, dones, extras = env.step(torch.full((2, 80), 0.1))
     assert extras["diverged"][1] and env.diverged_total == 2
     assert torch.isfinite(obs["policy"]).all() and torch.isfinite(rew).all()
+    # MuJoCo's warning went to our logger, not to a MUJOCO_LOG.TXT in the working directory.
+    assert any("MuJoCo:" in r.getMessage() and "unstable" in r.getMessage() for r in caplog.records)
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
 def test_seeded_determinism():
@@ -249,5 +253,5 @@ def test_bench_json():
     fig = json.loads(out.stdout)
     whats = {r["what"] for r in fig["rows"]}
     assert {"raw mj_step (same bodies)", "MyoSuite env.step", "coevo VecEnv"} <= whats
-    assert all(r["physics_steps_per_s"] > 0 for r in fig["rows"])
+    assert all(r["physics_steps_per_s"] > 0 and r["physics_steps_per_cpu_s"] > 0 for r in fig["rows"])
     assert set(fig["ratios"]["2"]) >= {"vecenv_1thread_over_raw", "vecenv_threads_speedup", "vecenv_over_myosuite"}

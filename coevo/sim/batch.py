@@ -16,6 +16,7 @@ simulation MuJoCo's own, bit-identical to a plain loop, and lets every env carry
 from __future__ import annotations
 
 import copy
+import logging
 from concurrent.futures import ThreadPoolExecutor
 from typing import ClassVar
 
@@ -24,6 +25,22 @@ import numpy as np
 
 from coevo.morphology.triad import MuscleParams
 from coevo.sim.terrain import apply_terrain, check_terrain
+
+log = logging.getLogger("coevo.sim")
+
+
+def _log_mujoco_warning(message: str) -> None:
+    log.warning("MuJoCo: %s", message.strip())
+
+
+def route_mujoco_warnings() -> None:
+    """Send MuJoCo's warnings to the ``coevo.sim`` logger instead of a MUJOCO_LOG.TXT in the working directory.
+
+    Only where nobody installed a handler before: a diverging sim is counted by the batch, not written to a file.
+    """
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_log_mujoco_warning)
+
 
 _DIVERGED = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
 
@@ -61,6 +78,7 @@ class SimBatch:
         if threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         self.terrain = check_terrain(terrain)
+        route_mujoco_warnings()
         self.num_envs = num_envs
         self.params = MuscleParams(model)
         self.models = [copy.copy(model) for _ in range(num_envs)]

@@ -15,6 +15,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -28,15 +29,26 @@ from coevo.sim.terrain import TERRAINS, apply_terrain, check_terrain
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
 
 
-def _timed(step: Callable[[], int], seconds: float) -> float:
-    """Run ``step`` (returning physics steps done) for ``seconds`` after a short warm-up; physics steps/s."""
+class Rate(NamedTuple):
+    """Physics steps per wall-clock second and per CPU second of this process (all its threads)."""
+
+    wall: float
+    cpu: float
+
+
+def _timed(step: Callable[[], int], seconds: float) -> Rate:
+    """Run ``step`` (returning physics steps done) for ``seconds`` after a short warm-up.
+
+    CPU time counts only while the process runs, so steps per CPU second is the per-core rate and is not
+    lowered when another tenant of the host takes the CPU away (wall-clock rates are).
+    """
     warm = time.perf_counter() + min(0.3, seconds / 5)
     while time.perf_counter() < warm:
         step()
-    done, start = 0, time.perf_counter()
+    done, start, cpu = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - start < seconds:
         done += step()
-    return done / (time.perf_counter() - start)
+    return Rate(done / (time.perf_counter() - start), done / max(time.process_time() - cpu, 1e-9))
 
 
 def random_designs(num_envs: int, n_muscles: int, seed: int = 0) -> np.ndarray:
@@ -44,7 +56,7 @@ def random_designs(num_envs: int, n_muscles: int, seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).uniform(LOWER, UPPER, size=(num_envs, n_muscles, 3))
 
 
-def bench_raw(terrain: str, seconds: float, threads: int = 1, num_envs: int = 16, frame_skip: int = 10) -> float:
+def bench_raw(terrain: str, seconds: float, threads: int = 1, num_envs: int = 16, frame_skip: int = 10) -> Rate:
     """Raw ``mj_step`` over the same random bodies, split over ``threads``: the physical limit of that many cores."""
     cfg = TaskConfig()
     key = cfg.reset_keyframe
@@ -75,7 +87,7 @@ def bench_raw(terrain: str, seconds: float, threads: int = 1, num_envs: int = 16
         return _timed(lambda: len(list(pool.map(advance, chunks))) and num_envs * frame_skip, seconds)
 
 
-def bench_myosuite(terrain: str, seconds: float) -> float:
+def bench_myosuite(terrain: str, seconds: float) -> Rate:
     """MyoSuite's own ``env.step`` (gym.make, with its wrappers)."""
     import gymnasium as gym
     import myosuite  # noqa: F401  (registers the envs)
@@ -96,7 +108,7 @@ def bench_myosuite(terrain: str, seconds: float) -> float:
     return rate
 
 
-def bench_vecenv(terrain: str, num_envs: int, threads: int, seconds: float) -> float:
+def bench_vecenv(terrain: str, num_envs: int, threads: int, seconds: float) -> Rate:
     """Our VecEnv with a random design per env, random actions, observations and rewards included."""
     env = MyoLegVecEnv(terrain, SimConfig(num_envs=num_envs, threads=threads))
     env.set_designs(random_designs(num_envs, env.num_actions), now=True)
@@ -111,7 +123,7 @@ def bench_vecenv(terrain: str, num_envs: int, threads: int, seconds: float) -> f
     return rate
 
 
-def bench_mujoco_batch(terrain: str, num_envs: int, threads: int, seconds: float) -> float:
+def bench_mujoco_batch(terrain: str, num_envs: int, threads: int, seconds: float) -> Rate:
     """The candidate we did not choose: ``mujoco.batch.Batch`` with per-sim parameter rows (physics only)."""
     from mujoco import batch as mjbatch
 
@@ -153,7 +165,7 @@ def run_sim_bench(
     if any(n < 1 for n in envs) or any(t < 1 for t in threads) or seconds <= 0 or rounds < 1:
         raise InputError("--envs, --threads and --rounds must be >= 1 and --seconds > 0")
     torch.set_num_threads(1)
-    plan: list[tuple[str, int, int, Callable[[], float]]] = [
+    plan: list[tuple[str, int, int, Callable[[], Rate]]] = [
         *[("raw mj_step (same bodies)", 16, t, lambda t=t: bench_raw(task, seconds, t)) for t in threads],
         ("MyoSuite env.step", 1, 1, lambda: bench_myosuite(task, seconds)),
         *[("coevo VecEnv", n, t, lambda n=n, t=t: bench_vecenv(task, n, t, seconds)) for n in envs for t in threads],
@@ -162,13 +174,15 @@ def run_sim_bench(
             for t in threads
         ],
     ]
-    best: dict[tuple[str, int, int], float] = {}
+    best: dict[tuple[str, int, int], Rate] = {}
     for r in range(rounds):
         for what, n, t, run in plan:
             rate = run()
-            best[(what, n, t)] = max(rate, best.get((what, n, t), 0.0))
+            old = best.get((what, n, t), Rate(0.0, 0.0))
+            best[(what, n, t)] = Rate(max(rate.wall, old.wall), max(rate.cpu, old.cpu))
             print(
-                f"bench round {r + 1}/{rounds}: {what}, {n} envs, {t} threads: {rate:.0f} physics steps/s",
+                f"bench round {r + 1}/{rounds}: {what}, {n} envs, {t} threads: {rate.wall:.0f} physics steps/s, "
+                f"{rate.cpu:.0f} per CPU second",
                 file=sys.stderr,
                 flush=True,
             )
@@ -181,11 +195,12 @@ def run_sim_bench(
     # The targets' ratios, for every batch size N (keys of the JSON are N as strings).
     ratios = {
         str(n): {
-            "vecenv_1thread_over_raw": ours[(n, t1)] / raw,
-            "vecenv_over_raw_same_threads": ours[(n, t2)] / raws[t2],
-            "vecenv_1thread_over_myosuite": ours[(n, t1)] / myo,
-            "vecenv_over_myosuite": ours[(n, t2)] / myo,
-            "vecenv_threads_speedup": ours[(n, t2)] / ours[(n, t1)],
+            "vecenv_1thread_over_raw": ours[(n, t1)].wall / raw.wall,
+            "vecenv_per_cpu_over_raw": ours[(n, t2)].cpu / raw.cpu,
+            "vecenv_over_raw_same_threads": ours[(n, t2)].wall / raws[t2].wall,
+            "vecenv_1thread_over_myosuite": ours[(n, t1)].wall / myo.wall,
+            "vecenv_over_myosuite": ours[(n, t2)].wall / myo.wall,
+            "vecenv_threads_speedup": ours[(n, t2)].wall / ours[(n, t1)].wall,
         }
         for n in envs
     }
@@ -195,22 +210,28 @@ def run_sim_bench(
         "machine": machine,
         "seconds": seconds,
         "rounds": rounds,
-        "rows": [{"what": w, "envs": n, "threads": t, "physics_steps_per_s": r} for w, n, t, r in rows],
+        "rows": [
+            {"what": w, "envs": n, "threads": t, "physics_steps_per_s": r.wall, "physics_steps_per_cpu_s": r.cpu}
+            for w, n, t, r in rows
+        ],
         "ratios": ratios,
     }
     lines = [
-        f"coevo bench sim — task {task}, {machine}, best of {rounds} × {seconds:g} s per row, physics steps/s",
-        f"{'what':<38}{'envs':>6}{'threads':>9}{'steps/s':>12}{'× raw':>8}",
+        f"coevo bench sim — task {task}, {machine}, best of {rounds} × {seconds:g} s per row, physics steps",
+        f"{'what':<38}{'envs':>6}{'threads':>9}{'per s':>10}{'× raw':>7}{'per CPU s':>11}{'× raw':>7}",
     ]
-    lines += [f"{w:<38}{n:>6}{t:>9}{r:>12.0f}{r / raw:>8.2f}" for w, n, t, r in rows]
+    lines += [
+        f"{w:<38}{n:>6}{t:>9}{r.wall:>10.0f}{r.wall / raw.wall:>7.2f}{r.cpu:>11.0f}{r.cpu / raw.cpu:>7.2f}"
+        for w, n, t, r in rows
+    ]
     lines.append(
-        f"VecEnv ratios: {t1} thread / raw; {t2} threads / raw at {t2}; / MyoSuite at {t1} and {t2} threads; "
-        f"{t1}→{t2} threads"
+        f"VecEnv ratios: {t1} thread / raw; per CPU s at {t2} threads / raw; {t2} threads / raw at {t2}; "
+        f"/ MyoSuite at {t1} and {t2} threads; {t1}→{t2} threads"
     )
     for n, r in ratios.items():
         lines.append(
-            f"  N={n:>3}: {r['vecenv_1thread_over_raw']:.2f}; {r['vecenv_over_raw_same_threads']:.2f}; "
-            f"{r['vecenv_1thread_over_myosuite']:.2f} and {r['vecenv_over_myosuite']:.2f}; "
-            f"×{r['vecenv_threads_speedup']:.2f}"
+            f"  N={n:>3}: {r['vecenv_1thread_over_raw']:.2f}; {r['vecenv_per_cpu_over_raw']:.2f}; "
+            f"{r['vecenv_over_raw_same_threads']:.2f}; {r['vecenv_1thread_over_myosuite']:.2f} and "
+            f"{r['vecenv_over_myosuite']:.2f}; ×{r['vecenv_threads_speedup']:.2f}"
         )
     return figures, "\n".join(lines)
