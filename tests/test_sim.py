@@ -13,7 +13,6 @@ from tensordict import TensorDict
 
 from coevo.errors import InputError
 from coevo.morphology.triad import DesignError, MuscleParams
-from coevo.sim.batch import _observed_stages
 from coevo.sim.task import TaskConfig
 from coevo.sim.terrain import TERRAINS
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
@@ -204,28 +203,34 @@ def test_threads_give_identical_results():
     b.close()
 
 
-def test_observed_stages_equal_full_forward():
+def test_split_control_step_equals_mj_step_and_forward():
     import mujoco
 
     env = make(n=1)
     m, d = env.batch.models[0], env.batch.datas[0]
-    d2 = mujoco.MjData(m)
-    mujoco.mj_setState(m, d2, _state(m, d), mujoco.mjtState.mjSTATE_INTEGRATION)
-    d.ctrl[:] = d2.ctrl[:] = 0.3
-    mujoco.mj_step(m, d, 10)
-    _observed_stages(m, d)
-    mujoco.mj_step(m, d2, 10)
-    mujoco.mj_forward(m, d2)
-    for f in ("xpos", "xipos", "xquat", "cvel", "actuator_length", "actuator_velocity", "actuator_force"):
-        np.testing.assert_array_equal(getattr(d, f), getattr(d2, f))
-
-
-def _state(m, d):
-    import mujoco
-
-    s = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_INTEGRATION))
-    mujoco.mj_getState(m, d, s, mujoco.mjtState.mjSTATE_INTEGRATION)
-    return s
+    ref = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, ref, env.task_cfg.reset_keyframe)
+    mujoco.mj_forward(m, ref)
+    rng = np.random.default_rng(0)
+    for _ in range(15):
+        a = rng.uniform(0, 1, 80)
+        ref.ctrl[:] = a
+        mujoco.mj_step(m, ref, 10)
+        mujoco.mj_forward(m, ref)  # what MyoSuite does after every control step
+        env.batch.step(a[None], 10)
+        for f in (
+            "qpos",
+            "qvel",
+            "act",
+            "xpos",
+            "xipos",
+            "xquat",
+            "cvel",
+            "actuator_length",
+            "actuator_velocity",
+            "actuator_force",
+        ):
+            np.testing.assert_array_equal(getattr(d, f), getattr(ref, f), err_msg=f)
 
 
 def test_bench_json():

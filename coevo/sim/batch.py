@@ -1,10 +1,14 @@
 """A batch of N MyoLeg simulations, each with its own muscle parameter rows and its own terrain.
 
 Each env owns an in-process copy of the compiled model (its design rows and height field live there) and an
-``MjData``. A step runs ``mj_step(model, data, frame_skip)`` per env — the whole control step in one C call,
-so there is no Python loop per physics step — on a pool of threads (MuJoCo releases the GIL), then the
-position/velocity/actuation stages only, which is what observations need: the same numbers as MyoSuite's
-trailing full ``mj_forward`` at about 60 % of its cost (the constraint solver is skipped).
+``MjData``. A control step is split at its ends so that no physics work is repeated: the previous control
+step ended with ``mj_step1`` (positions, velocities, collisions: what observations read) and
+``mj_fwdActuation`` (muscle forces); the next one sets the new excitation, finishes that physics step with
+``mj_step2``, runs the remaining ``frame_skip - 1`` steps in one ``mj_step`` call, and ends with ``mj_step1``
+again. That is exactly ``frame_skip`` physics steps per control step — no Python loop per physics step, and
+no extra forward pass for the observation (MyoSuite runs a full ``mj_forward`` after ``mj_step``) — and is
+bit-identical to ``mj_step`` plus ``mj_forward`` (tested). Envs are stepped on a pool of threads: MuJoCo
+releases the GIL.
 
 Why not ``mujoco.batch.Batch`` or ``mujoco.rollout`` (both measured by ``coevo bench sim``): ``rollout`` is
 open-loop over a fixed control sequence, so a closed-loop policy would pay a state copy per env and step.
@@ -45,13 +49,9 @@ def route_mujoco_warnings() -> None:
 _DIVERGED = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
 
 
-def _observed_stages(model: mujoco.MjModel, data: mujoco.MjData) -> None:
-    """Recompute what observations read at the current state (kinematics, tendons, velocities, forces)."""
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_comPos(model, data)
-    mujoco.mj_tendon(model, data)
-    mujoco.mj_transmission(model, data)
-    mujoco.mj_fwdVelocity(model, data)
+def _finish_step(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """End a control step: what observations read at the current state; the next mj_step2 continues from it."""
+    mujoco.mj_step1(model, data)
     mujoco.mj_fwdActuation(model, data)
 
 
@@ -106,19 +106,22 @@ class SimBatch:
             self.triads[i] = triads[j]
 
     def reset(self, env_ids: np.ndarray, keyframe: int) -> None:
-        """New terrain draw and the keyframe state, as MyoSuite's reset (then a full forward pass)."""
+        """New terrain draw and the keyframe state, as MyoSuite's reset (then a forward pass and mj_step1)."""
         for i in env_ids:
             m, d = self.models[i], self.datas[i]
             apply_terrain(m, self.terrain, self.rngs[i], fixed=not self.random_terrain_scale)
             mujoco.mj_resetDataKeyframe(m, d, keyframe)
             mujoco.mj_forward(m, d)
+            mujoco.mj_step1(m, d)  # the first physics step's first half, at the reset state
 
     def _step_chunk(self, ids: np.ndarray, ctrl: np.ndarray, nstep: int) -> None:
         for i in ids:
             m, d = self.models[i], self.datas[i]
-            d.ctrl[:] = ctrl[i]
-            mujoco.mj_step(m, d, nstep)
-            _observed_stages(m, d)
+            d.ctrl[:] = ctrl[i]  # between mj_step1 and mj_step2, as MuJoCo allows
+            mujoco.mj_step2(m, d)
+            if nstep > 1:
+                mujoco.mj_step(m, d, nstep - 1)
+            _finish_step(m, d)
 
     def step(self, ctrl: np.ndarray, nstep: int) -> None:
         """Hold ``ctrl`` (N, nu) for ``nstep`` physics steps in every env."""
