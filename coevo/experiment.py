@@ -12,7 +12,7 @@ from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
 from coevo.sim.task import TaskConfig
 from coevo.sim.terrain import TERRAINS
-from coevo.sim.vecenv import SimConfig
+from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
 
 
 @dataclass(frozen=True)
@@ -35,3 +35,8 @@ def default_config_path() -> Path:
 def load(path: str | Path | None = None, overrides: Iterable[str] = ()) -> ExperimentConfig:
     """Load a config (default: the shipped one) with ``key=value`` overrides, validated."""
     return load_config(ExperimentConfig, path or default_config_path(), overrides)
+
+
+def make_env(cfg: ExperimentConfig, device: str = "cpu") -> MyoLegVecEnv:
+    """The VecEnv a config describes: its terrain, ``sim`` and ``task`` sections."""
+    return MyoLegVecEnv(cfg.terrain, cfg.sim, cfg.task, device=device)

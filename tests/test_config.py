@@ -1,7 +1,7 @@
 import pytest
 
 from coevo.config import ConfigError, to_dict
-from coevo.experiment import ExperimentConfig, default_config_path, load
+from coevo.experiment import ExperimentConfig, default_config_path, load, make_env
 
 
 def test_default_file_matches_code_defaults():
@@ -40,3 +40,12 @@ def test_yaml_file_errors(tmp_path):
         load(f)
     with pytest.raises(ConfigError, match="not found"):
         load(tmp_path / "missing.yaml")
+
+
+def test_env_from_config():
+    env = make_env(
+        load(overrides=["terrain=stair", "sim.num_envs=3", "task.max_episode_steps=7", "task.reward.act_mag=-1.0"])
+    )
+    assert env.num_envs == 3 and env.max_episode_length == 7 and env.task.terrain == "stair"
+    assert env.task_cfg.reward.act_mag == -1.0
+    env.close()

@@ -13,7 +13,7 @@ from tensordict import TensorDict
 
 from coevo.errors import InputError
 from coevo.morphology.triad import DesignError, MuscleParams
-from coevo.sim.task import TaskConfig
+from coevo.sim.task import RewardWeights, TaskConfig
 from coevo.sim.terrain import TERRAINS
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
 
@@ -260,3 +260,15 @@ def test_bench_json():
     assert {"raw mj_step (same bodies)", "MyoSuite env.step", "coevo VecEnv"} <= whats
     assert all(r["physics_steps_per_s"] > 0 and r["physics_steps_per_cpu_s"] > 0 for r in fig["rows"])
     assert set(fig["ratios"]["2"]) >= {"vecenv_1thread_over_raw", "vecenv_threads_speedup", "vecenv_over_myosuite"}
+
+
+def test_reward_weights_come_from_the_config():
+    a = make(n=2)
+    b = make(n=2, reward=RewardWeights(act_mag=-10.0))
+    act = torch.full((2, 80), 0.4)
+    oa, ra, _, _ = a.step(act)
+    ob, rb, _, _ = b.step(act)
+    assert torch.equal(oa["policy"], ob["policy"])
+    effort = np.linalg.norm(oa["policy"][:, 323:403].numpy().astype(float), axis=1) / 80
+    assert (effort > 0).all()
+    np.testing.assert_allclose((rb - ra).numpy(), -10.0 * effort, rtol=1e-4, atol=1e-5)

@@ -27,6 +27,7 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
+from coevo.errors import InputError
 from coevo.morphology.triad import MuscleParams
 from coevo.sim.terrain import apply_terrain, check_terrain
 
@@ -74,9 +75,9 @@ class SimBatch:
         random_terrain_scale: bool = False,
     ) -> None:
         if num_envs < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+            raise InputError(f"num_envs must be >= 1, got {num_envs}")
         if threads < 1:
-            raise ValueError(f"threads must be >= 1, got {threads}")
+            raise InputError(f"threads must be >= 1, got {threads}")
         self.terrain = check_terrain(terrain)
         route_mujoco_warnings()
         self.num_envs = num_envs
