@@ -117,7 +117,7 @@ def _parity(terrain, triads, seed=7, steps=60):
         ref.unwrapped.model.actuator_biasprm[:] = bias
         np.testing.assert_array_equal(env.designs[0], triads)
     o_ref, _ = ref.reset(seed=seed)
-    np.testing.assert_array_equal(env.batch.models[0].hfield_data, ref.unwrapped.model.hfield_data)
+    np.testing.assert_array_equal(env.batch.hfield(0), ref.unwrapped.model.hfield_data)
     np.testing.assert_allclose(env.get_observations()["policy"][0].numpy(), o_ref, rtol=0, atol=1e-6)
     rng = np.random.default_rng(1)
     for t in range(steps):
@@ -172,7 +172,7 @@ def test_seeded_determinism():
         env = MyoLegVecEnv("rough", SimConfig(num_envs=2, seed=seed))
         g = torch.Generator().manual_seed(0)
         out = [env.step(torch.rand(2, 80, generator=g))[0]["policy"] for _ in range(5)]
-        return env.batch.models[1].hfield_data.copy(), torch.stack(out)
+        return env.batch.hfield(1).copy(), torch.stack(out)
 
     h1, o1 = run(3)
     h2, o2 = run(3)
@@ -192,9 +192,10 @@ def test_bad_actions_are_clear_errors():
         env.step(a)
 
 
-def test_threads_give_identical_results():
-    a = MyoLegVecEnv("walk", SimConfig(num_envs=4, threads=1))
-    b = MyoLegVecEnv("walk", SimConfig(num_envs=4, threads=2))
+@pytest.mark.parametrize("terrain", ["walk", "rough"])
+def test_threads_give_identical_results(terrain):
+    a = MyoLegVecEnv(terrain, SimConfig(num_envs=4, threads=1))
+    b = MyoLegVecEnv(terrain, SimConfig(num_envs=4, threads=2))
     for _ in range(5):
         act = torch.rand(4, 80)
         oa, ra, _, _ = a.step(act)
@@ -207,7 +208,7 @@ def test_split_control_step_equals_mj_step_and_forward():
     import mujoco
 
     env = make(n=1)
-    m, d = env.batch.models[0], env.batch.datas[0]
+    m, d = env.batch.model(0), env.batch.datas[0]
     ref = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, ref, env.task_cfg.reset_keyframe)
     mujoco.mj_forward(m, ref)
@@ -272,3 +273,18 @@ def test_reward_weights_come_from_the_config():
     effort = np.linalg.norm(oa["policy"][:, 323:403].numpy().astype(float), axis=1) / 80
     assert (effort > 0).all()
     np.testing.assert_allclose((rb - ra).numpy(), -10.0 * effort, rtol=1e-4, atol=1e-5)
+
+
+def test_envs_sharing_a_thread_model_keep_their_own_body_and_ground():
+    # Env 2 of a batch (seed 5) is the same simulation as a lone env seeded 7, though it shares its thread's model.
+    rng = np.random.default_rng(0)
+    triads = rng.uniform([0.5, 0.5, 0.5], [1.5, 1.5, 2.0], size=(3, 80, 3))
+    batch = MyoLegVecEnv("rough", SimConfig(num_envs=3, seed=5), designs=triads)
+    lone = MyoLegVecEnv("rough", SimConfig(num_envs=1, seed=7), designs=triads[2])
+    np.testing.assert_array_equal(batch.batch.hfield(2), lone.batch.hfield(0))
+    assert not np.array_equal(batch.batch.hfield(1), batch.batch.hfield(2))
+    for _ in range(8):
+        act = torch.rand(3, 80)
+        ob, rb, _, _ = batch.step(act)
+        ol, rl, _, _ = lone.step(act[2:])
+        assert torch.equal(ob["policy"][2], ol["policy"][0]) and rb[2] == rl[0]

@@ -1,7 +1,11 @@
 """A batch of N MyoLeg simulations, each with its own muscle parameter rows and its own terrain.
 
-Each env owns an in-process copy of the compiled model (its design rows and height field live there) and an
-``MjData``. A control step is split at its ends so that no physics work is repeated: the previous control
+Each env carries its own muscle parameter rows and height field as arrays; each thread owns one copy of the
+compiled model and loads an env's rows (and, on terrains drawn per reset, its height field) before stepping
+that env — per-world parameters as arrays, as mujoco_playground randomises models. Memory is therefore one
+28 MB model per thread plus ~5 MB per env (its MjData; rows are 13 kB, rough heights 40 kB), not a 28 MB model
+per env: 0.3 GB instead of 2.1 GB for 64 envs.
+A control step is split at its ends so that no physics work is repeated: the previous control
 step ended with ``mj_step1`` (positions, velocities, collisions: what observations read) and
 ``mj_fwdActuation`` (muscle forces); the next one sets the new excitation, finishes that physics step with
 ``mj_step2``, runs the remaining ``frame_skip - 1`` steps in one ``mj_step`` call, and ends with ``mj_step1``
@@ -29,7 +33,7 @@ import numpy as np
 
 from coevo.errors import InputError
 from coevo.morphology.triad import MuscleParams
-from coevo.sim.terrain import apply_terrain, check_terrain
+from coevo.sim.terrain import check_terrain, heights, hfield_slice, place_terrain_geom, varies_per_reset
 
 log = logging.getLogger("coevo.sim")
 
@@ -82,14 +86,29 @@ class SimBatch:
         route_mujoco_warnings()
         self.num_envs = num_envs
         self.params = MuscleParams(model)
-        self.models = [copy.copy(model) for _ in range(num_envs)]
-        self.datas = [mujoco.MjData(m) for m in self.models]
-        # One generator per env, seeded seed + i: env i draws the same terrains as MyoSuite's env reset(seed + i).
-        self.rngs = [np.random.default_rng(seed + i) for i in range(num_envs)]
-        self.random_terrain_scale = random_terrain_scale
-        self.triads = np.ones((num_envs, self.params.n_muscles, 3))
+        self.fixed_terrain = not random_terrain_scale
         self.threads = min(threads, num_envs)
         self._chunks = [c for c in np.array_split(np.arange(num_envs), self.threads) if len(c)]
+        self._chunk_of = np.empty(num_envs, dtype=int)
+        for c, ids in enumerate(self._chunks):
+            self._chunk_of[ids] = c
+        self._models = [copy.copy(model) for _ in self._chunks]
+        self._loaded = [-1] * len(self._chunks)  # which env's rows each thread model holds
+        self.datas = [mujoco.MjData(model) for _ in range(num_envs)]
+        # One generator per env, seeded seed + i: env i draws the same terrains as MyoSuite's env reset(seed + i).
+        self.rngs = [np.random.default_rng(seed + i) for i in range(num_envs)]
+        self.triads = np.ones((num_envs, self.params.n_muscles, 3))
+        self.gain = np.broadcast_to(self.params.base_gain, (num_envs, *self.params.base_gain.shape)).copy()
+        self.bias = np.broadcast_to(self.params.base_bias, (num_envs, *self.params.base_bias.shape)).copy()
+        self._hf, nrow, ncol = hfield_slice(model)
+        self._hfield_shape = (nrow, ncol)
+        self.hfields: np.ndarray | None = None  # (N, nrow*ncol) where terrains are drawn per env and reset
+        if varies_per_reset(self.terrain, self.fixed_terrain):
+            self.hfields = np.zeros((num_envs, nrow * ncol), dtype=model.hfield_data.dtype)
+        shared = heights(self.terrain, np.random.default_rng(seed), nrow, ncol, self.fixed_terrain)
+        for m in self._models:
+            m.hfield_data[self._hf] = shared
+            place_terrain_geom(m, self.terrain)
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
 
     def close(self) -> None:
@@ -98,26 +117,48 @@ class SimBatch:
             self._pool.shutdown()
             self._pool = None
 
+    def model(self, i: int) -> mujoco.MjModel:
+        """The model env ``i`` is stepped with, holding its rows and height field (its thread's model)."""
+        c = self._chunk_of[i]
+        m = self._models[c]
+        if self._loaded[c] != i:
+            m.actuator_gainprm[:] = self.gain[i]
+            m.actuator_biasprm[:] = self.bias[i]
+            if self.hfields is not None:
+                m.hfield_data[self._hf] = self.hfields[i]
+            self._loaded[c] = i
+        return m
+
+    def hfield(self, i: int) -> np.ndarray:
+        """Env ``i``'s height field (nrow*ncol,)."""
+        if self.hfields is not None:
+            return self.hfields[i]
+        return self._models[self._chunk_of[i]].hfield_data[self._hf]
+
     def set_designs(self, triads: np.ndarray, env_ids: np.ndarray) -> None:
-        """Write designs (len(env_ids), n_muscles, 3) into those envs' models (takes effect at once)."""
+        """Designs (len(env_ids), n_muscles, 3) for those envs (they take effect at the envs' next physics step)."""
         gain, bias = self.params.rows(triads)
-        for j, i in enumerate(env_ids):
-            self.models[i].actuator_gainprm[:] = gain[j]
-            self.models[i].actuator_biasprm[:] = bias[j]
-            self.triads[i] = triads[j]
+        self.gain[env_ids] = gain
+        self.bias[env_ids] = bias
+        self.triads[env_ids] = triads
+        for c, i in enumerate(self._loaded):
+            if i in env_ids:
+                self._loaded[c] = -1  # reload on next use
 
     def reset(self, env_ids: np.ndarray, keyframe: int) -> None:
         """New terrain draw and the keyframe state, as MyoSuite's reset (then a forward pass and mj_step1)."""
         for i in env_ids:
-            m, d = self.models[i], self.datas[i]
-            apply_terrain(m, self.terrain, self.rngs[i], fixed=not self.random_terrain_scale)
+            if self.hfields is not None:
+                self.hfields[i] = heights(self.terrain, self.rngs[i], *self._hfield_shape, self.fixed_terrain)
+                self._loaded[self._chunk_of[i]] = -1
+            m, d = self.model(i), self.datas[i]
             mujoco.mj_resetDataKeyframe(m, d, keyframe)
             mujoco.mj_forward(m, d)
             mujoco.mj_step1(m, d)  # the first physics step's first half, at the reset state
 
     def _step_chunk(self, ids: np.ndarray, ctrl: np.ndarray, nstep: int) -> None:
         for i in ids:
-            m, d = self.models[i], self.datas[i]
+            m, d = self.model(i), self.datas[i]
             d.ctrl[:] = ctrl[i]  # between mj_step1 and mj_step2, as MuJoCo allows
             mujoco.mj_step2(m, d)
             if nstep > 1:

@@ -57,15 +57,15 @@ def heights(name: str, rng: np.random.Generator, nrow: int = 100, ncol: int = 10
     return np.flip(normalized.reshape(nrow, ncol) * scalar, [0, 1]).reshape(n)
 
 
-def apply_terrain(model: mujoco.MjModel, name: str, rng: np.random.Generator, fixed: bool = True) -> None:
-    """Draw terrain ``name`` into ``model`` (height field and the terrain geom's placement)."""
-    hf = model.hfield("terrain").id
-    nrow, ncol = int(model.hfield_nrow[hf]), int(model.hfield_ncol[hf])
-    adr = int(model.hfield_adr[hf])
-    model.hfield_data[adr : adr + nrow * ncol] = heights(name, rng, nrow, ncol, fixed)
+def varies_per_reset(name: str, fixed: bool = True) -> bool:
+    """Whether a terrain is drawn anew at every reset (rough always; hilly and stair when not ``fixed``)."""
+    return name == "rough" or (not fixed and name in ("hilly", "stair"))
+
+
+def place_terrain_geom(model: mujoco.MjModel, name: str) -> None:
+    """Show and enable the height-field geom for terrains; hide it below the floor for flat walking, as MyoSuite."""
     geom = model.geom("terrain").id
     if name == "walk":
-        # As MyoSuite's flat walk: the height field is moved away and hidden; the floor plane carries the body.
         model.geom_rgba[geom, 3] = 0.0
         model.geom_pos[geom] = (0.0, 0.0, -10.0)
     else:
@@ -73,3 +73,18 @@ def apply_terrain(model: mujoco.MjModel, name: str, rng: np.random.Generator, fi
         model.geom_pos[geom] = (0.0, 0.0, 0.0)
         model.geom_contype[geom] = 1
         model.geom_conaffinity[geom] = 1
+
+
+def hfield_slice(model: mujoco.MjModel) -> tuple[slice, int, int]:
+    """Where the ``terrain`` height field lives in ``model.hfield_data``, and its rows and columns."""
+    hf = model.hfield("terrain").id
+    nrow, ncol = int(model.hfield_nrow[hf]), int(model.hfield_ncol[hf])
+    adr = int(model.hfield_adr[hf])
+    return slice(adr, adr + nrow * ncol), nrow, ncol
+
+
+def apply_terrain(model: mujoco.MjModel, name: str, rng: np.random.Generator, fixed: bool = True) -> None:
+    """Draw terrain ``name`` into ``model`` (height field and the terrain geom's placement)."""
+    where, nrow, ncol = hfield_slice(model)
+    model.hfield_data[where] = heights(name, rng, nrow, ncol, fixed)
+    place_terrain_geom(model, name)
