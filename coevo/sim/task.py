@@ -142,9 +142,9 @@ class WalkTask:
             "vel_reward": np.exp(-((cfg.target_y_vel - vy) ** 2)) + np.exp(-((cfg.target_x_vel - vx) ** 2)),
             "done": done.astype(float),
             "cyclic_hip": cyclic,
-            "ref_rot": np.exp(-np.linalg.norm(5.0 * (qpos[:, 3:7] - self.target_rot), axis=1)),
+            "ref_rot": np.exp(-np.sqrt(((5.0 * (qpos[:, 3:7] - self.target_rot)) ** 2).sum(axis=1))),
             "joint_angle_rew": np.exp(-5.0 * np.abs(qpos[:, self.hip_angles]).mean(axis=1)),
-            "act_mag": np.linalg.norm(s["act"], axis=1) / self.nu,
+            "act_mag": np.sqrt((s["act"] ** 2).sum(axis=1)) / self.nu,
         }
 
     def reward(self, terms: dict[str, np.ndarray]) -> np.ndarray:

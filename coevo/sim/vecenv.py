@@ -187,8 +187,7 @@ class MyoLegVecEnv(VecEnv):
 
         self._return += reward
         for k, v in terms.items():
-            v = np.where(diverged, 0.0, v)
-            self._terms[k] += v
+            self._terms[k] += np.where(diverged, 0.0, v) if diverged.any() else v
         log: dict[str, torch.Tensor] = {"Sim/diverged": torch.tensor(float(diverged.sum()))}
         done_ids = np.flatnonzero(dones)
         if len(done_ids):
