@@ -39,7 +39,8 @@ def cmd_basis(args: argparse.Namespace) -> None:
     from coevo.sim.myoleg import MODEL_FILE, load_model
 
     cfg = _config(args)
-    out = Path(args.out or Path(cfg.out) / "basis")
+    # The basis lands where the design space will read it (design.basis), unless --out says otherwise.
+    out = Path(args.out) if args.out else Path(cfg.design.basis).parent
     model = load_model()
     basis = compute_basis(model, cfg.basis, MODEL_FILE, progress=not args.json)
     path = basis.save(out / "basis.npz")
@@ -137,7 +138,16 @@ def cmd_passive(args: argparse.Namespace) -> None:
 
 
 def cmd_config(args: argparse.Namespace) -> None:
-    """Validate a config and print the effective values."""
+    """Validate a config and print the effective values (or list the shipped configs)."""
+    if args.list:
+        from coevo.experiment import shipped_configs
+
+        shipped = {name: _first_comment(path) for name, path in shipped_configs().items()}
+        if args.json:
+            print(json.dumps(shipped))
+        else:
+            print("\n".join(f"{name:<14}{text}" for name, text in shipped.items()))
+        return
     cfg = _config(args)
     if args.json:
         print(json.dumps(to_dict(cfg)))
@@ -145,6 +155,13 @@ def cmd_config(args: argparse.Namespace) -> None:
         import yaml
 
         print(yaml.safe_dump(to_dict(cfg), sort_keys=False), end="")
+
+
+def _first_comment(path: Path) -> str:
+    for line in path.read_text().splitlines():
+        if line.startswith("#"):
+            return line.lstrip("# ").strip()
+    return ""
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
@@ -159,7 +176,7 @@ def cmd_bench(args: argparse.Namespace) -> None:
 
 def _common(p: argparse.ArgumentParser, config: bool = True) -> None:
     if config:
-        p.add_argument("--config", help="YAML experiment config (default: coevo/configs/default.yaml)")
+        p.add_argument("--config", help="YAML config file, or a shipped config's name (default: default)")
         p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (repeatable)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object on stdout")
 
@@ -177,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("basis", cmd_basis, "offline phase: PCA of muscle lengths under random excitation")
     _common(p)
-    p.add_argument("--out", help="output folder (default: <out>/basis)")
+    p.add_argument("--out", help="output folder (default: the folder of design.basis)")
 
     p = add("design", cmd_design, "decode a latent design z and print its per-group triads")
     _common(p)
@@ -190,6 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("config", cmd_config, "validate a config and print the effective values")
     _common(p)
+    p.add_argument("--list", action="store_true", help="list the shipped configs")
 
     p = add("bench", cmd_bench, "benchmarks: `coevo bench sim`")
     p.add_argument("what", choices=["sim"], help="what to benchmark")

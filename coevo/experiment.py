@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from coevo.config import load_config, option, section
+from coevo.config import ConfigError, load_config, option, section
 from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
 from coevo.sim.task import TaskConfig
@@ -20,21 +20,42 @@ class ExperimentConfig:
     """Everything a coevo run reads. Each section is documented where its dataclass is declared."""
 
     terrain: str = option("walk", "task terrain: walk | rough | hilly | stair", choices=tuple(TERRAINS))
-    out: str = option("results", "output root; each command writes into a folder below it")
     basis: BasisConfig = section(BasisConfig)
     design: DesignConfig = section(DesignConfig)
     sim: SimConfig = section(SimConfig)
     task: TaskConfig = section(TaskConfig)
 
 
+def shipped_configs() -> dict[str, Path]:
+    """Configs shipped in ``coevo/configs/``, by name (``default``, the baselines and the ablations)."""
+    folder = Path(str(resources.files("coevo") / "configs"))
+    return {p.stem: p for p in sorted(folder.glob("*.yaml"))}
+
+
 def default_config_path() -> Path:
     """The shipped default config (``coevo/configs/default.yaml``)."""
-    return Path(str(resources.files("coevo") / "configs" / "default.yaml"))
+    return shipped_configs()["default"]
+
+
+def resolve_config(name_or_path: str | Path | None) -> Path:
+    """A config file path, or the name of a shipped config (``--config sigma_only``)."""
+    if name_or_path is None:
+        return default_config_path()
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    shipped = shipped_configs()
+    if str(name_or_path) in shipped:
+        return shipped[str(name_or_path)]
+    raise ConfigError(f"config file not found: {name_or_path} (shipped configs: {', '.join(shipped)})")
 
 
 def load(path: str | Path | None = None, overrides: Iterable[str] = ()) -> ExperimentConfig:
-    """Load a config (default: the shipped one) with ``key=value`` overrides, validated."""
-    return load_config(ExperimentConfig, path or default_config_path(), overrides)
+    """Load a config file or shipped config name (default: ``default``) with ``key=value`` overrides, validated.
+
+    Keys the file leaves out keep their defaults, so a config only needs what it changes.
+    """
+    return load_config(ExperimentConfig, resolve_config(path), overrides)
 
 
 def make_env(cfg: ExperimentConfig, device: str = "cpu") -> MyoLegVecEnv:

@@ -81,3 +81,10 @@ def test_passive_json(tmp_path):
     fig = json.loads(out.stdout)["muscles"]["soleus_r"]
     assert fig["2.0"]["FP_1.3"] > fig["1.0"]["FP_1.3"] > fig["0.5"]["FP_1.3"] > 0
     assert (tmp_path / "passive_kappa.png").exists()
+
+
+def test_config_list_json():
+    out = coevo("config", "--list", "--json")
+    assert out.returncode == 0, out.stderr
+    listed = json.loads(out.stdout)
+    assert "sigma_only" in listed and "strength" in listed["sigma_only"]

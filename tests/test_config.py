@@ -49,3 +49,24 @@ def test_env_from_config():
     assert env.num_envs == 3 and env.max_episode_length == 7 and env.task.terrain == "stair"
     assert env.task_cfg.reward.act_mag == -1.0
     env.close()
+
+
+def test_shipped_configs_load_and_build_their_design_spaces(small_basis_file, muscle_names, tmp_path, model):
+    from coevo.experiment import shipped_configs
+    from coevo.morphology.spaces import make_space
+    from coevo.morphology.spectral import compute_basis
+
+    names = set(shipped_configs())
+    assert {"default", "fixed", "direct", "sigma_only", "nu_only", "kappa_only", "no_symmetry"} <= names
+    expected = {"default": 15, "fixed": 0, "direct": 240, "sigma_only": 5, "nu_only": 5, "kappa_only": 5}
+    for name, dim in expected.items():
+        cfg = load(name, [f"design.basis={small_basis_file}"] if name not in ("fixed", "direct") else [])
+        assert make_space(cfg.design, muscle_names).dim == dim, name
+    cfg = load("no_symmetry")
+    assert cfg.basis.symmetric is False and cfg.design.basis != load().design.basis
+    asym = compute_basis(model, cfg.basis.__class__(samples=300, symmetric=False), "m", progress=False)
+    path = asym.save(tmp_path / "asym.npz")
+    space = make_space(load("no_symmetry", [f"design.basis={path}"]).design, muscle_names)
+    assert space.dim == 15 and space.groups.n_groups == 80
+    with pytest.raises(ConfigError, match="shipped configs: .*sigma_only"):
+        load("sigma_onyl")

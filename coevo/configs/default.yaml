@@ -1,7 +1,6 @@
-# coevo's default experiment config. Every key is optional; unknown keys are errors.
+# The full SDE setting: every key with its default. Other configs only state what they change.
 # Override any key on the command line: coevo basis --set basis.samples=5000
 terrain: walk          # walk | rough | hilly | stair
-out: results           # output root
 
 basis:                 # the offline phase (coevo basis)
   samples: 20000       # muscle-length samples recorded

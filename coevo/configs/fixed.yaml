@@ -1,0 +1,3 @@
+# Baseline: fixed morphology, the unmodified MyoLeg (control only).
+design:
+  space: fixed

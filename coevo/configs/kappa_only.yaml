@@ -1,0 +1,4 @@
+# Ablation SDE-kappa: only stiffness evolves on the spectral manifold (sigma, nu stay 1).
+design:
+  space: spectral
+  params: [kappa]
