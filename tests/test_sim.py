@@ -54,7 +54,9 @@ def test_falls_terminate_without_time_out():
 
 
 def test_rsl_rl_runner_trains_on_it(tmp_path):
-    env = make(n=4)
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    env = make(n=4, max_episode_steps=10)  # every episode ends within the 16 steps collected
     cfg = {
         "num_steps_per_env": 8,
         "save_interval": 100,
@@ -75,10 +77,17 @@ def test_rsl_rl_runner_trains_on_it(tmp_path):
         },
         "multi_gpu": None,
     }
-    runner = OnPolicyRunner(env, cfg, log_dir=None, device="cpu")
+    cfg["logger"] = "tensorboard"
+    runner = OnPolicyRunner(env, cfg, log_dir=str(tmp_path), device="cpu")
     before = [p.clone() for p in runner.alg.actor.parameters()]
     runner.learn(2)
     assert any(not torch.equal(a, b) for a, b in zip(before, runner.alg.actor.parameters(), strict=True))
+    # Our episode statistics went through rsl-rl's logger into TensorBoard event files.
+    events = EventAccumulator(str(tmp_path))
+    events.Reload()
+    assert {"Episode/return", "Episode/length", "Episode/vel_reward", "Sim/diverged"} <= set(events.Tags()["scalars"])
+    runner.save(str(tmp_path / "model.pt"))
+    assert (tmp_path / "model.pt").stat().st_size > 0
 
 
 def test_two_designs_two_forces():

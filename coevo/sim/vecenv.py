@@ -171,7 +171,7 @@ class MyoLegVecEnv(VecEnv):
         ctrl = self._check_actions(actions)
         self.batch.step(ctrl, self.task_cfg.frame_skip)
         self.episode_length_buf += 1
-        steps = self.episode_length_buf.cpu().numpy()
+        steps = self.episode_length_buf.cpu().numpy().copy()  # a copy: resets below zero the buffer
         state = self.batch.gather()
         diverged = self.batch.diverged(state)
         if diverged.any():
