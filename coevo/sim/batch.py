@@ -5,6 +5,7 @@ compiled model and loads an env's rows (and, on terrains drawn per reset, its he
 that env — per-world parameters as arrays, as mujoco_playground randomises models. Memory is therefore one
 28 MB model per thread plus ~5 MB per env (its MjData; rows are 13 kB, rough heights 40 kB), not a 28 MB model
 per env: 0.3 GB instead of 2.1 GB for 64 envs.
+
 A control step is split at its ends so that no physics work is repeated: the previous control
 step ended with ``mj_step1`` (positions, velocities, collisions: what observations read) and
 ``mj_fwdActuation`` (muscle forces); the next one sets the new excitation, finishes that physics step with
@@ -14,11 +15,12 @@ no extra forward pass for the observation (MyoSuite runs a full ``mj_forward`` a
 bit-identical to ``mj_step`` plus ``mj_forward`` (tested). Envs are stepped on a pool of threads: MuJoCo
 releases the GIL.
 
-Why not ``mujoco.batch.Batch`` or ``mujoco.rollout`` (both measured by ``coevo bench sim``): ``rollout`` is
-open-loop over a fixed control sequence, so a closed-loop policy would pay a state copy per env and step.
-``Batch`` steps per-sim parameter rows as fast as raw ``mj_step``, but a height field is asset data it cannot
-expand, so per-env rough terrains would need a model per sim. A thread pool over per-env models keeps the
-simulation MuJoCo's own, bit-identical to a plain loop, and lets every env carry its own height field.
+Why not ``mujoco.batch.Batch`` (measured by ``coevo bench sim``) or ``mujoco.rollout`` (measured once by hand:
+16.5k / 27.9k physics steps/s for 16 sims on 1 / 2 threads): ``rollout`` is open-loop over a fixed control
+sequence, so a closed-loop policy would pay a state copy per env and step. ``Batch`` steps per-sim parameter
+rows as fast as raw ``mj_step``, but a height field is asset data it cannot expand, so per-env rough terrains
+would need a model per sim. The thread pool keeps the simulation MuJoCo's own, bit-identical to a plain loop,
+and lets every env carry its own height field.
 """
 
 from __future__ import annotations
