@@ -279,7 +279,7 @@ def test_reward_weights_come_from_the_config():
     oa, ra, _, _ = a.step(act)
     ob, rb, _, _ = b.step(act)
     assert torch.equal(oa["policy"], ob["policy"])
-    effort = np.linalg.norm(oa["policy"][:, 323:403].numpy().astype(float), axis=1) / 80
+    effort = np.linalg.norm(oa["policy"][:, a.task.layout["act"]].numpy().astype(float), axis=1) / 80
     assert (effort > 0).all()
     np.testing.assert_allclose((rb - ra).numpy(), -10.0 * effort, rtol=1e-4, atol=1e-5)
 

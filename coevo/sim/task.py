@@ -84,37 +84,40 @@ class WalkTask:
         # MyoSuite's target_rot=None: the upright orientation of keyframe 0.
         self.target_rot = model.key_qpos[0][3:7].copy()
         self.nu = model.nu
-        self.obs_dim = (model.nq - 2) + model.nv + 2 + 4 + 2 + 1 + 6 + 1 + 4 * model.nu
+        sizes = dict(zip(OBS_KEYS, (model.nq - 2, model.nv, 2, 4, 2, 1, 6, 1, *[model.nu] * 4), strict=True))
+        offsets = np.cumsum([0, *sizes.values()])
+        #: Where each named part of the observation lies: ``obs[:, task.layout["act"]]``.
+        self.layout: dict[str, slice] = {
+            k: slice(int(a), int(b)) for k, a, b in zip(sizes, offsets[:-1], offsets[1:], strict=True)
+        }
+        self.obs_dim = int(offsets[-1])
 
     def observe(self, s: dict[str, np.ndarray], steps: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Observation (N, obs_dim) float32 from gathered state ``s``, and the float64 quantities rewards use."""
         m = self.mass[None, :, None]
         total = self.mass.sum()
         com = (m * s["xipos"]).sum(axis=1) / total
-        com_vel = ((m * -s["cvel"]).sum(axis=1) / total)[:, 3:5]
+        com_vel = (m * -s["cvel"][:, :, 3:5]).sum(axis=1) / total
         xpos = s["xpos"]
-        feet = np.stack([xpos[:, self.talus_l, 2], xpos[:, self.talus_r, 2]], axis=1)
-        rel = np.concatenate(
-            [xpos[:, self.talus_l] - xpos[:, self.pelvis], xpos[:, self.talus_r] - xpos[:, self.pelvis]], 1
-        )
+        feet = xpos[:, [self.talus_l, self.talus_r], 2]
         phase = ((steps / self.cfg.hip_period) % 1).astype(np.float32)
-        obs = np.concatenate(
-            [
-                s["qpos"][:, 2:],
-                s["qvel"] * self.dt,
-                com_vel,
-                s["xquat"][:, self.torso],
-                feet,
-                com[:, 2:3],
-                rel,
-                phase[:, None],
-                s["actuator_length"],
-                np.clip(s["actuator_velocity"], -100, 100),
-                np.clip(s["actuator_force"] / 1000, -100, 100),
-                s["act"],
-            ],
-            axis=1,
-        ).astype(np.float32)
+        # Filled part by part (float64 parts rounded to float32 on assignment, as MyoSuite's final cast does).
+        obs = np.empty((len(steps), self.obs_dim), dtype=np.float32)
+        at = self.layout
+        obs[:, at["qpos_without_xy"]] = s["qpos"][:, 2:]
+        obs[:, at["qvel"]] = s["qvel"] * self.dt
+        obs[:, at["com_vel"]] = com_vel
+        obs[:, at["torso_angle"]] = s["xquat"][:, self.torso]
+        obs[:, at["feet_heights"]] = feet
+        obs[:, at["height"]] = com[:, 2:3]
+        obs[:, at["feet_rel_positions"]] = (xpos[:, [self.talus_l, self.talus_r]] - xpos[:, [self.pelvis]]).reshape(
+            -1, 6
+        )
+        obs[:, at["phase_var"]] = phase[:, None]
+        obs[:, at["muscle_length"]] = s["actuator_length"]
+        obs[:, at["muscle_velocity"]] = np.minimum(np.maximum(s["actuator_velocity"], -100.0), 100.0)
+        obs[:, at["muscle_force"]] = np.minimum(np.maximum(s["actuator_force"] / 1000, -100.0), 100.0)
+        obs[:, at["act"]] = s["act"]
         return obs, {"com_vel": com_vel, "height": com[:, 2], "feet": feet, "phase": phase}
 
     def terminated(self, s: dict[str, np.ndarray], q: dict[str, np.ndarray]) -> np.ndarray:

@@ -164,7 +164,7 @@ class MyoLegVecEnv(VecEnv):
                 f"action is not finite: env {env}, muscle {self.muscle_names[muscle]!r} is {a[env, muscle]}"
             )
         # As MyoSuite (normalize_act with muscles): excitations are the actions clipped to [0, 1].
-        return np.clip(a.astype(np.float64), 0.0, 1.0)
+        return np.minimum(np.maximum(a.astype(np.float64), 0.0), 1.0)
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Apply excitations (N, nu) for one control step; reset finished envs inside."""
