@@ -1,4 +1,4 @@
-"""The ``coevo`` command line: ``coevo basis | design | passive | config | bench``.
+"""The ``coevo`` command line: ``coevo basis | design | rollout | passive | config | bench``.
 
 Every verb that computes figures takes ``--json`` (one JSON object on stdout) and exits with status 2 and a
 one-line error on bad input, before any work starts where the input can be checked up front.
@@ -113,6 +113,63 @@ def cmd_design(args: argparse.Namespace) -> None:
     _emit(args, figures, "\n".join(lines))
 
 
+def cmd_rollout(args: argparse.Namespace) -> None:
+    """Run the configured task with a decoded design under a fixed policy; print per-episode statistics."""
+    import time
+
+    from coevo.experiment import make_env
+    from coevo.morphology.spaces import make_space
+    from coevo.sim.myoleg import load_model
+    from coevo.sim.rollout import fixed_policy, run_episodes, summarize
+
+    cfg = _config(args)
+    model = load_model()
+    space = make_space(cfg.design, [model.actuator(i).name for i in range(model.nu)])
+    decoded = space.decode(_parse_z(args.z, space.dim))
+    if args.steps < 1:
+        raise ConfigError(f"--steps must be >= 1, got {args.steps}")
+    policy = fixed_policy(args.policy, cfg.sim.num_envs, model.nu, cfg.sim.seed)
+    env = make_env(cfg)
+    env.set_designs(decoded.triads, now=True)
+    start = time.perf_counter()
+    episodes, diverged = run_episodes(env, policy, args.steps, progress=not args.json)
+    elapsed = time.perf_counter() - start
+    env.close()
+    summary = summarize(episodes)
+    figures = {
+        "terrain": cfg.terrain,
+        "space": space.name,
+        "clip_l1": float(decoded.clip_l1),
+        "policy": args.policy,
+        "envs": cfg.sim.num_envs,
+        "steps": args.steps,
+        "diverged": diverged,
+        "env_steps_per_s": args.steps * cfg.sim.num_envs / elapsed,
+        "summary": summary,
+        "episodes": episodes,
+    }
+    lines = [
+        f"rollout: {cfg.terrain}, {space.name} design (clipped L1 {float(decoded.clip_l1):.3f}), policy "
+        f"{args.policy}, {cfg.sim.num_envs} envs x {args.steps} steps, {diverged} diverged, "
+        f"{figures['env_steps_per_s']:.0f} env steps/s"
+    ]
+    if episodes:
+        keys = list(episodes[0])
+        lines.append("  ".join(f"{k:>15}" for k in ["episode", *keys]))
+        lines += [
+            "  ".join(f"{v:>15.3f}" if isinstance(v, float) else f"{v:>15}" for v in [i, *e.values()])
+            for i, e in enumerate(episodes)
+        ]
+        lines.append(
+            "  ".join(
+                f"{v:>15.3f}" if isinstance(v, float) else f"{v:>15}" for v in ["mean", *[summary[k] for k in keys]]
+            )
+        )
+    else:
+        lines.append("no episode finished: raise --steps")
+    _emit(args, figures, "\n".join(lines))
+
+
 def cmd_passive(args: argparse.Namespace) -> None:
     """Plot MuJoCo's passive force-length curves for κ ∈ {0.5, 1, 2} on a few MyoLeg muscles."""
     from coevo.results.figures import passive_curves, passive_plot
@@ -199,6 +256,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("design", cmd_design, "decode a latent design z and print its per-group triads")
     _common(p)
     p.add_argument("--z", help="latent values separated by commas (default: zeros)")
+
+    p = add("rollout", cmd_rollout, "run the configured task with a design under a fixed policy (debugging)")
+    _common(p)
+    p.add_argument("--z", help="latent design values separated by commas (default: zeros, the unmodified body)")
+    p.add_argument("--steps", type=int, default=300, help="control steps (10 ms each)")
+    p.add_argument("--policy", default="random", help="random | zero | a constant excitation in [0, 1]")
 
     p = add("passive", cmd_passive, "plot passive force-length curves for kappa in {0.5, 1, 2}")
     _common(p, config=False)

@@ -25,7 +25,7 @@ def test_version_and_help():
     out = coevo("--version")
     assert out.returncode == 0 and out.stdout.startswith("coevo ")
     help_text = coevo("--help").stdout
-    for verb in ("basis", "design", "passive", "config", "bench"):
+    for verb in ("basis", "design", "rollout", "passive", "config", "bench"):
         assert verb in help_text
 
 
@@ -88,3 +88,36 @@ def test_config_list_json():
     assert out.returncode == 0, out.stderr
     listed = json.loads(out.stdout)
     assert "sigma_only" in listed and "strength" in listed["sigma_only"]
+
+
+def test_rollout_reports_episodes(tmp_path):
+    z = ",".join(["0.5"] * 80)  # every muscle 1.5x stronger
+    out = coevo(
+        "rollout",
+        "--json",
+        "--set",
+        "design.space=direct",
+        "--set",
+        "design.params=[sigma]",
+        "--set",
+        "sim.num_envs=2",
+        "--set",
+        "terrain=rough",
+        "--z",
+        z,
+        "--steps",
+        "60",
+        cwd=tmp_path,
+    )
+    assert out.returncode == 0, out.stderr
+    fig = json.loads(out.stdout)
+    assert fig["space"] == "direct" and fig["clip_l1"] == 0 and fig["diverged"] == 0
+    assert fig["summary"]["episodes"] == len(fig["episodes"]) >= 2  # random excitation falls within ~30 steps
+    assert {"return", "length", "fell", "vel_reward"} <= set(fig["episodes"][0])
+    assert all(0 < e["length"] <= 60 for e in fig["episodes"])
+
+
+@pytest.mark.parametrize(("policy", "message"), [("fast", "--policy: expected"), ("1.5", "must lie in [0, 1]")])
+def test_rollout_bad_policy(policy, message, tmp_path):
+    out = coevo("rollout", "--set", "design.space=fixed", "--policy", policy, "--steps", "5", cwd=tmp_path)
+    assert out.returncode == 2 and message in out.stderr
