@@ -6,13 +6,17 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from coevo.config import ConfigError, load_config, option, section
 from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
+from coevo.sim.batch import SimConfig
 from coevo.sim.task import TaskConfig
 from coevo.sim.terrain import TERRAINS
-from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
+
+if TYPE_CHECKING:  # the VecEnv pulls in torch and rsl-rl: only make_env needs it
+    from coevo.sim.vecenv import MyoLegVecEnv
 
 
 @dataclass(frozen=True)
@@ -60,4 +64,6 @@ def load(path: str | Path | None = None, overrides: Iterable[str] = ()) -> Exper
 
 def make_env(cfg: ExperimentConfig, device: str = "cpu") -> MyoLegVecEnv:
     """The VecEnv a config describes: its terrain, ``sim`` and ``task`` sections."""
+    from coevo.sim.vecenv import MyoLegVecEnv
+
     return MyoLegVecEnv(cfg.terrain, cfg.sim, cfg.task, device=device)

@@ -28,11 +28,13 @@ from __future__ import annotations
 import copy
 import logging
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from typing import ClassVar
 
 import mujoco
 import numpy as np
 
+from coevo.config import option
 from coevo.errors import InputError
 from coevo.morphology.triad import MuscleParams
 from coevo.sim.terrain import check_terrain, heights, hfield_slice, place_terrain_geom, varies_per_reset
@@ -60,6 +62,15 @@ def _finish_step(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     """End a control step: what observations read at the current state; the next mj_step2 continues from it."""
     mujoco.mj_step1(model, data)
     mujoco.mj_fwdActuation(model, data)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The simulation batch."""
+
+    num_envs: int = option(16, "simulations in the batch", ge=1)
+    threads: int = option(1, "threads stepping them (MuJoCo releases the GIL)", ge=1)
+    seed: int = option(0, "env i draws its terrains from seed + i", ge=0)
 
 
 class SimBatch:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import fields
 
 import mujoco
 import numpy as np
@@ -30,24 +30,14 @@ os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
 from rsl_rl.env import VecEnv  # noqa: E402
 from tensordict import TensorDict  # noqa: E402
 
-from coevo.config import option
 from coevo.errors import InputError
 from coevo.morphology.triad import LOWER, UPPER, clip_triads
-from coevo.sim.batch import SimBatch
+from coevo.sim.batch import SimBatch, SimConfig
 from coevo.sim.myoleg import load_model
 from coevo.sim.task import RewardWeights, TaskConfig, WalkTask
 
 # Scales the design observation so that the unmodified body is 0 and the box fits in [-1, 1].
 _DESIGN_SCALE = np.maximum(UPPER - 1.0, 1.0 - LOWER)
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    """The simulation batch."""
-
-    num_envs: int = option(16, "simulations in the batch", ge=1)
-    threads: int = option(1, "threads stepping them (MuJoCo releases the GIL)", ge=1)
-    seed: int = option(0, "env i draws its terrains from seed + i", ge=0)
 
 
 class MyoLegVecEnv(VecEnv):
