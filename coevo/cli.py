@@ -41,6 +41,9 @@ def cmd_basis(args: argparse.Namespace) -> None:
     cfg = _config(args)
     # The basis lands where the design space will read it (design.basis), unless --out says otherwise.
     out = Path(args.out) if args.out else Path(cfg.design.basis).parent
+    if (out / "basis.npz").exists() and not args.force:
+        # Runs made with the old basis refer to it: replacing it must be asked for.
+        raise ConfigError(f"{out / 'basis.npz'} exists; pass --force to replace it, or --out another folder")
     model = load_model()
     basis = compute_basis(model, cfg.basis, MODEL_FILE, progress=not args.json)
     path = basis.save(out / "basis.npz")
@@ -252,6 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("basis", cmd_basis, "offline phase: PCA of muscle lengths under random excitation")
     _common(p)
     p.add_argument("--out", help="output folder (default: the folder of design.basis)")
+    p.add_argument("--force", action="store_true", help="replace an existing basis")
 
     p = add("design", cmd_design, "decode a latent design z and print its per-group triads")
     _common(p)

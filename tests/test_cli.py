@@ -45,6 +45,15 @@ def test_basis_writes_basis_plot_and_config(tmp_path):
         100 * np.array(figures["cumulative_explained"]),
         atol=1e-3,
     )
+    # An existing basis is never replaced silently.
+    before = (tmp_path / "basis.npz").read_bytes()
+    again = coevo("basis", "--set", "basis.samples=400", "--set", "basis.seed=6", "--out", str(tmp_path))
+    assert again.returncode == 2 and "--force" in again.stderr
+    assert (tmp_path / "basis.npz").read_bytes() == before
+    forced = coevo(
+        "basis", "--json", "--force", "--set", "basis.samples=400", "--set", "basis.seed=6", "--out", str(tmp_path)
+    )
+    assert forced.returncode == 0 and SpectralBasis.load(tmp_path / "basis.npz").settings["seed"] == 6
 
 
 def test_design_decodes_and_reports(small_basis_file):
