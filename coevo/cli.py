@@ -158,16 +158,13 @@ def cmd_rollout(args: argparse.Namespace) -> None:
     ]
     if episodes:
         keys = list(episodes[0])
-        lines.append("  ".join(f"{k:>15}" for k in ["episode", *keys]))
-        lines += [
-            "  ".join(f"{v:>15.3f}" if isinstance(v, float) else f"{v:>15}" for v in [i, *e.values()])
-            for i, e in enumerate(episodes)
-        ]
-        lines.append(
-            "  ".join(
-                f"{v:>15.3f}" if isinstance(v, float) else f"{v:>15}" for v in ["mean", *[summary[k] for k in keys]]
-            )
-        )
+
+        def row(values: list[Any]) -> str:
+            return "  ".join(f"{v:>15.3f}" if isinstance(v, float) else f"{v:>15}" for v in values)
+
+        lines.append(row(["episode", *keys]))
+        lines += [row([i, *e.values()]) for i, e in enumerate(episodes)]
+        lines.append(row(["mean", *[summary[k] for k in keys]]))
     else:
         lines.append("no episode finished: raise --steps")
     _emit(args, figures, "\n".join(lines))

@@ -118,9 +118,11 @@ class SimBatch:
         self.hfields: np.ndarray | None = None  # (N, nrow*ncol) where terrains are drawn per env and reset
         if varies_per_reset(self.terrain, self.fixed_terrain):
             self.hfields = np.zeros((num_envs, nrow * ncol), dtype=model.hfield_data.dtype)
-        shared = heights(self.terrain, np.random.default_rng(seed), nrow, ncol, self.fixed_terrain)
+        # Ground drawn once for all envs (flat, fixed hilly and stairs); per-env ground is loaded with the env's rows.
+        shared = None if self.hfields is not None else heights(self.terrain, None, nrow, ncol, self.fixed_terrain)
         for m in self._models:
-            m.hfield_data[self._hf] = shared
+            if shared is not None:
+                m.hfield_data[self._hf] = shared
             place_terrain_geom(m, self.terrain)
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
 

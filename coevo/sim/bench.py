@@ -39,8 +39,8 @@ class Rate(NamedTuple):
 def _timed(step: Callable[[], int], seconds: float) -> Rate:
     """Run ``step`` (returning physics steps done) for ``seconds`` after a short warm-up.
 
-    CPU time counts only while the process runs, so steps per CPU second is the per-core rate and is not
-    lowered when another tenant of the host takes the CPU away (wall-clock rates are).
+    Steps per CPU second (all threads of the process together) is the per-core rate: with several threads it
+    shows what each core delivers, where the wall-clock rate shows the total.
     """
     warm = time.perf_counter() + min(0.3, seconds / 5)
     while time.perf_counter() < warm:

@@ -32,9 +32,10 @@ def fixed_policy(spec: str, num_envs: int, num_actions: int, seed: int = 0) -> P
 def run_episodes(
     env: MyoLegVecEnv, policy: Policy, steps: int, progress: bool = False
 ) -> tuple[list[dict[str, float]], int]:
-    """Step ``env`` ``steps`` times under ``policy``; return the finished episodes' statistics and the divergences."""
-    if steps < 1:
-        raise InputError(f"--steps must be >= 1, got {steps}")
+    """Step ``env`` ``steps`` times under ``policy``; return the finished episodes' statistics and the divergences.
+
+    ``coevo rollout`` checks ``steps`` before it builds the env.
+    """
     obs = env.get_observations()
     episodes: list[dict[str, float]] = []
     diverged = 0

@@ -29,8 +29,13 @@ def check_terrain(name: str) -> str:
     return name
 
 
-def heights(name: str, rng: np.random.Generator, nrow: int = 100, ncol: int = 100, fixed: bool = True) -> np.ndarray:
-    """Height-field data (nrow*ncol,) for a terrain; ``fixed=False`` draws the hilly/stair scale too."""
+def heights(
+    name: str, rng: np.random.Generator | None, nrow: int = 100, ncol: int = 100, fixed: bool = True
+) -> np.ndarray:
+    """Height-field data (nrow*ncol,) for a terrain; ``fixed=False`` draws the hilly/stair scale too.
+
+    ``rng`` is only drawn from where the terrain varies (:func:`varies_per_reset`); otherwise it may be None.
+    """
     check_terrain(name)
     n = nrow * ncol
     if name == "walk":
