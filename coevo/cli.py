@@ -1,4 +1,4 @@
-"""The ``coevo`` command line: ``coevo basis | design | rollout | passive | config | bench``.
+"""The ``coevo`` command line: ``coevo basis | design | rollout | train | eval | passive | config | bench``.
 
 Every verb that computes figures takes ``--json`` (one JSON object on stdout) and exits with status 2 and a
 one-line error on bad input, before any work starts where the input can be checked up front.
@@ -231,6 +231,66 @@ def cmd_bench(args: argparse.Namespace) -> None:
     _emit(args, figures, text)
 
 
+def cmd_train(args: argparse.Namespace) -> None:
+    """SDE co-design training (or a baseline): progress on stderr, the summary and learned design on stdout."""
+    from coevo.rl.train import default_run_dir, resume_config, train
+
+    if args.resume:
+        if args.config or args.out:
+            raise ConfigError("--resume DIR continues that run with its own config: drop --config and --out")
+        cfg, run_dir = resume_config(args.resume, args.set or ()), Path(args.resume)
+    else:
+        cfg = _config(args)
+        run_dir = Path(args.out) if args.out else default_run_dir(cfg)
+    result = train(cfg, run_dir, resume=bool(args.resume))
+    design = result["design"]
+    lines = [
+        f"{result['method']} on {result['terrain']}: {result['iterations']} iterations, {result['env_steps']:,} env "
+        f"steps, {result['wall_s']:.0f} s; last mean return {result['final_return']:.2f}",
+        f"run folder: {result['run_dir']}",
+    ]
+    if design["dim"]:
+        lines.append(f"learned design (mean z of the design policy), clipped L1 {design['clip_l1']:.4f}:")
+        lines.append("z = " + ", ".join(f"{v:.3f}" for v in design["z"]))
+        lines.append(f"{'group':<16}{'sigma':>8}{'nu':>8}{'kappa':>8}")
+        lines += [f"{g:<16}{t['sigma']:8.3f}{t['nu']:8.3f}{t['kappa']:8.3f}" for g, t in design["groups"].items()]
+    _emit(args, result, "\n".join(lines))
+
+
+def cmd_eval(args: argparse.Namespace) -> None:
+    """Deterministic evaluation of a checkpoint's controller on a body (default: the design policy's mean)."""
+    from coevo.rl.evaluate import design_from_file, evaluate, evaluate_in_myosuite, load_controller
+    from coevo.sim.terrain import check_terrain
+
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.design and args.z:
+        raise ConfigError("give --design FILE or --z, not both")
+    terrain = check_terrain(args.terrain) if args.terrain else None
+    ctl = load_controller(args.checkpoint)
+    terrain = terrain or ctl.cfg.terrain
+    if args.design:
+        triads, source = design_from_file(args.design, ctl.space), args.design
+    else:
+        z = _parse_z(args.z, ctl.space.dim) if args.z else ctl.default_z()
+        triads = ctl.space.decode(z).triads
+        source = "--z" if args.z else ("design policy mean" if ctl.space.dim else "unmodified body")
+    run = evaluate_in_myosuite if args.in_myosuite else evaluate
+    kwargs = {} if args.in_myosuite else {"threads": ctl.cfg.sim.threads}
+    result = run(ctl, triads, terrain, args.episodes, args.seed, **kwargs)
+    result.update(checkpoint=ctl.path, iteration=ctl.iteration, terrain=terrain, design=source,
+                  simulator="myosuite" if args.in_myosuite else "coevo")  # fmt: skip
+    lines = [
+        f"{ctl.path} (iteration {ctl.iteration}) on {terrain}, {source}, {result['simulator']}: "
+        f"{result['episodes']} episodes from seed {args.seed}",
+        f"return {result['return_mean']:.3f} ± {result['return_std']:.3f}   length {result['length_mean']:.1f}   "
+        f"fell {100 * result['fell_fraction']:.0f} %   diverged {result['diverged']}",
+        f"{'seed':>6}{'return':>12}{'length':>8}{'fell':>6}",
+    ]
+    lines += [f"{e['seed']:>6}{e['return']:>12.3f}{e['length']:>8.0f}{e['fell']:>6.0f}" for e in result["per_episode"]]
+    _emit(args, result, "\n".join(lines))
+
+
 def _common(p: argparse.ArgumentParser, config: bool = True) -> None:
     if config:
         p.add_argument("--config", help="YAML config file, or a shipped config's name (default: default)")
@@ -263,6 +323,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--z", help="latent design values separated by commas (default: zeros, the unmodified body)")
     p.add_argument("--steps", type=int, default=300, help="control steps (10 ms each)")
     p.add_argument("--policy", default="random", help="random | zero | a constant excitation in [0, 1]")
+
+    p = add("train", cmd_train, "SDE co-design training (or a baseline) with rsl-rl PPO")
+    _common(p)
+    p.add_argument("--out", help="run folder (default: results/<experiment>/<terrain>-seed<seed>-<time>)")
+    p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its newest checkpoint")
+
+    p = add("eval", cmd_eval, "deterministic evaluation of a trained controller on a body")
+    p.add_argument("checkpoint", help="a checkpoint file, or a run folder (its newest checkpoint)")
+    p.add_argument("--design", help="JSON file with 'z' (e.g. learned_design.json) or per-muscle 'triads'")
+    p.add_argument("--z", help="latent design values separated by commas")
+    p.add_argument("--terrain", help="walk | rough | hilly | stair (default: the checkpoint's)")
+    p.add_argument("--episodes", type=int, default=8, help="episodes, env i seeded seed + i")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    p.add_argument("--in-myosuite", action="store_true", help="run the episodes in MyoSuite's own gym env instead")
+    _common(p, config=False)
 
     p = add("passive", cmd_passive, "plot passive force-length curves for kappa in {0.5, 1, 2}")
     _common(p, config=False)

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 from coevo.config import ConfigError, load_config, option, section
 from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
+from coevo.rl.config import TrainConfig
 from coevo.sim.batch import SimConfig
 from coevo.sim.task import TaskConfig
 from coevo.sim.terrain import TERRAINS
@@ -28,6 +29,27 @@ class ExperimentConfig:
     design: DesignConfig = section(DesignConfig)
     sim: SimConfig = section(SimConfig)
     task: TaskConfig = section(TaskConfig)
+    train: TrainConfig = section(TrainConfig)
+
+
+def method_name(cfg: ExperimentConfig) -> str:
+    """The method a config runs, named as the paper's baselines and ablations (``sde``, ``fixed``, ``sigma_only``…).
+
+    Derived from the design section, so the name always says what ran: ``direct``, ``fixed``, ``sde``,
+    ``no_symmetry``, ``sigma_only``/``nu_only``/``kappa_only`` (or ``sigma_nu``-style for other subsets), and a
+    ``-k3`` suffix where k is not the default 5.
+    """
+    d = cfg.design
+    if d.space == "fixed":
+        return "fixed"
+    if d.space == "direct":
+        return "direct" if set(d.params) == {"sigma", "nu", "kappa"} else "direct_" + "_".join(d.params)
+    if set(d.params) == {"sigma", "nu", "kappa"}:
+        name = "sde" if cfg.basis.symmetric else "no_symmetry"
+    else:
+        name = "_".join(d.params) + ("_only" if len(d.params) == 1 else "")
+        name += "" if cfg.basis.symmetric else "_asym"
+    return name if d.k == 5 else f"{name}-k{d.k}"
 
 
 def shipped_configs() -> dict[str, Path]:

@@ -19,8 +19,8 @@ design:                # the space designs are searched in
   strict: false        # true: a design outside the box is an error; false: clipped and reported
 
 sim:                   # the batched simulation (coevo.sim.MyoLegVecEnv)
-  num_envs: 16
-  threads: 1           # threads stepping the batch (MuJoCo releases the GIL)
+  num_envs: 64         # 64 amortise the batch's fixed cost and scale best over threads (coevo bench sim)
+  threads: 2           # threads stepping the batch (MuJoCo releases the GIL)
   seed: 0              # env i draws its terrains from seed + i
 
 task:                  # MyoSuite's registered values for the four walking envs
@@ -41,3 +41,43 @@ task:                  # MyoSuite's registered values for the four walking envs
     ref_rot: 10.0      # balance
     joint_angle_rew: 5.0
     act_mag: 0.0       # effort (logged; MyoSuite weight 0)
+
+train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Training)
+  iterations: 500      # PPO iterations, unless env_steps is set
+  env_steps: null      # budget in env steps: iterations = ceil(env_steps / (num_envs * steps_per_env))
+  steps_per_env: 48    # rollout length per env and iteration (64 envs x 48 = 3072 samples per update)
+  checkpoint_every: 50
+  keep_checkpoints: 3
+  seed: 0
+  learn_threads: null  # torch threads in the update (null: sim.threads); rollout inference uses 1
+  experiment: null     # results/<experiment>/<run>/ (null: the method name, e.g. sde)
+  network:
+    actor_hidden: [256, 256]
+    critic_hidden: [256, 256]
+    activation: elu
+    init_noise_std: 0.5
+    obs_normalization: true
+  ppo:
+    learning_rate: 0.001
+    schedule: adaptive # adaptive | fixed
+    desired_kl: 0.01
+    epochs: 5
+    mini_batches: 4
+    clip: 0.2
+    gamma: 0.99
+    lam: 0.95
+    entropy_coef: 0.005
+    value_loss_coef: 1.0
+    max_grad_norm: 1.0
+  design_policy:       # pi_theta(z | s0), one decision per episode
+    hidden: [64, 64]
+    init_std: 0.3      # latent units; see README for why
+    min_std: 0.02
+    learning_rate: 0.0003
+    epochs: 4
+    clip: 0.2
+    entropy_coef: 0.0
+    buffer: 256        # finished episodes kept
+    max_age: 20        # iterations before an episode is dropped
+    min_episodes: 16
+    baseline_decay: 0.95

@@ -68,8 +68,8 @@ def _finish_step(model: mujoco.MjModel, data: mujoco.MjData) -> None:
 class SimConfig:
     """The simulation batch."""
 
-    num_envs: int = option(16, "simulations in the batch", ge=1)
-    threads: int = option(1, "threads stepping them (MuJoCo releases the GIL)", ge=1)
+    num_envs: int = option(64, "simulations in the batch", ge=1)
+    threads: int = option(2, "threads stepping them (MuJoCo releases the GIL)", ge=1)
     seed: int = option(0, "env i draws its terrains from seed + i", ge=0)
 
 
@@ -170,6 +170,16 @@ class SimBatch:
             mujoco.mj_resetDataKeyframe(m, d, keyframe)
             mujoco.mj_forward(m, d)
             mujoco.mj_step1(m, d)  # the first physics step's first half, at the reset state
+
+    def refresh(self, env_ids: np.ndarray) -> None:
+        """Recompute the current state of ``env_ids`` after their rows changed (a forward pass and mj_step1).
+
+        After :meth:`reset`, this gives exactly the state a reset with the new rows would have given.
+        """
+        for i in env_ids:
+            m, d = self.model(i), self.datas[i]
+            mujoco.mj_forward(m, d)
+            mujoco.mj_step1(m, d)
 
     def _step_chunk(self, ids: np.ndarray, ctrl: np.ndarray, nstep: int) -> None:
         for i in ids:

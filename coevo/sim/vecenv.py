@@ -18,6 +18,7 @@ reward 0 — never a NaN — is reset and is counted in ``extras["log"]["Sim/div
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Sequence
 from dataclasses import fields
 
@@ -33,11 +34,18 @@ from tensordict import TensorDict  # noqa: E402
 from coevo.errors import InputError
 from coevo.morphology.triad import LOWER, UPPER, clip_triads
 from coevo.sim.batch import SimBatch, SimConfig
+from coevo.sim.designs import DesignSource
 from coevo.sim.myoleg import load_model
 from coevo.sim.task import RewardWeights, TaskConfig, WalkTask
 
 # Scales the design observation so that the unmodified body is 0 and the box fits in [-1, 1].
 _DESIGN_SCALE = np.maximum(UPPER - 1.0, 1.0 - LOWER)
+
+
+def design_observation(triads: np.ndarray) -> np.ndarray:
+    """The ``design`` observation of bodies (..., n_muscles, 3): (θ − 1) / max(hi − 1, 1 − lo), flattened per body."""
+    triads = np.asarray(triads, dtype=float)
+    return ((triads - 1.0) / _DESIGN_SCALE).reshape(*triads.shape[:-2], -1)
 
 
 class MyoLegVecEnv(VecEnv):
@@ -80,6 +88,8 @@ class MyoLegVecEnv(VecEnv):
         self._return = np.zeros(self.num_envs)
         self._terms = {f.name: np.zeros(self.num_envs) for f in fields(RewardWeights)}
         self.diverged_total = 0
+        self.step_seconds = 0.0  # wall time spent inside step(), for the training time split
+        self.design_source: DesignSource | None = None
         if designs is not None:
             self.set_designs(designs)
         self.reset()
@@ -105,6 +115,17 @@ class MyoLegVecEnv(VecEnv):
             self._reset_envs(ids)
             self._obs = self._observe()
 
+    def set_design_source(self, source: DesignSource | None) -> None:
+        """From now on every episode's body comes from ``source`` (``None``: back to :meth:`set_designs`).
+
+        Resets every env, so each starts an episode with a body the source chose; episodes in flight are dropped
+        without being reported to it.
+        """
+        if source is not None and not isinstance(source, DesignSource):
+            raise TypeError(f"{type(source).__name__} does not implement coevo.sim.designs.DesignSource")
+        self.design_source = source
+        self.reset()
+
     @property
     def designs(self) -> np.ndarray:
         """(N, n_muscles, 3) the body each env carries now."""
@@ -122,10 +143,28 @@ class MyoLegVecEnv(VecEnv):
         return self._obs
 
     def _reset_envs(self, ids: np.ndarray) -> None:
-        self.batch.set_designs(self._next_designs[ids], ids)
-        design = (self.batch.triads - 1.0) / _DESIGN_SCALE  # changes only here, so computed only here
-        self._design_obs = torch.as_tensor(design.reshape(self.num_envs, -1), dtype=torch.float32, device=self.device)
-        self.batch.reset(ids, self.task_cfg.reset_keyframe)
+        if self.design_source is None:
+            self.batch.set_designs(self._next_designs[ids], ids)
+            self.batch.reset(ids, self.task_cfg.reset_keyframe)
+        else:
+            # s0 is the reset state seen with the unmodified body; the chosen body is then loaded at that same state
+            # (a forward pass, no new terrain draw), exactly as if it had been set before the reset.
+            self.batch.set_designs(np.ones((len(ids), self.num_actions, 3)), ids)
+            self.batch.reset(ids, self.task_cfg.reset_keyframe)
+            s0, _ = self.task.observe(self.batch.gather(ids), np.zeros(len(ids)))
+            triads = np.asarray(self.design_source.next_designs(ids, s0), dtype=float)
+            if triads.shape != (len(ids), self.num_actions, 3):
+                raise ValueError(
+                    f"design source gave shape {triads.shape}, expected ({len(ids)}, {self.num_actions}, 3)"
+                )
+            clip_triads(triads, self.muscle_names, strict=True)
+            self._next_designs[ids] = triads
+            self.batch.set_designs(triads, ids)
+            self.batch.refresh(ids)
+        # The body changes only here, so its observation is computed only here.
+        self._design_obs = torch.as_tensor(
+            design_observation(self.batch.triads), dtype=torch.float32, device=self.device
+        )
         self.episode_length_buf[torch.as_tensor(ids, dtype=torch.long)] = 0
         self._return[ids] = 0.0
         for v in self._terms.values():
@@ -158,6 +197,7 @@ class MyoLegVecEnv(VecEnv):
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Apply excitations (N, nu) for one control step; reset finished envs inside."""
+        start = time.perf_counter()
         ctrl = self._check_actions(actions)
         self.batch.step(ctrl, self.task_cfg.frame_skip)
         self.episode_length_buf += 1
@@ -181,6 +221,10 @@ class MyoLegVecEnv(VecEnv):
         log: dict[str, torch.Tensor] = {"Sim/diverged": torch.tensor(float(diverged.sum()))}
         done_ids = np.flatnonzero(dones)
         if len(done_ids):
+            if self.design_source is not None:
+                self.design_source.episodes_ended(
+                    done_ids, self._return[done_ids].copy(), steps[done_ids].copy(), diverged[done_ids].copy()
+                )
             log["Episode/return"] = torch.as_tensor(self._return[done_ids])
             log["Episode/length"] = torch.as_tensor(steps[done_ids].astype(float))
             log["Episode/fell"] = torch.as_tensor(terminated[done_ids].astype(float))
@@ -196,6 +240,7 @@ class MyoLegVecEnv(VecEnv):
             "log": log,
             "diverged": torch.as_tensor(diverged, device=self.device),
         }
+        self.step_seconds += time.perf_counter() - start
         return (
             self._obs,
             torch.as_tensor(reward, dtype=torch.float32, device=self.device),

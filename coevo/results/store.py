@@ -1,0 +1,179 @@
+"""The results store: Parquet tables under a run folder, readable with plain pandas/pyarrow and validated on load.
+
+Layout: ``<run>/<table>/part-NNNNN.parquet``, each file holding up to :data:`ROWS_PER_FILE` rows in order, so a
+10 000-iteration run writes 10 files, not 10 000. Appending rewrites only the newest part, atomically: the rows go
+to a dot-named temporary file that is then renamed over the part (readers such as ``pyarrow.dataset`` and
+``pandas.read_parquet`` ignore names starting with ``.``, and never see a half-written part). Each file carries
+its table name and schema version in its Parquet metadata; :func:`load` checks both and the columns, and names a
+corrupted or foreign file instead of skipping it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from coevo.errors import InputError
+
+ROWS_PER_FILE = 1000
+_META_TABLE = b"coevo.table"
+_META_VERSION = b"coevo.schema_version"
+
+_TERMS = ("vel_reward", "done", "cyclic_hip", "ref_rot", "joint_angle_rew", "act_mag")
+
+#: The tables coevo writes, by name: (schema version, Arrow schema, column documentation).
+TABLES: dict[str, tuple[int, pa.Schema]] = {
+    "training": (
+        1,
+        pa.schema(
+            [
+                ("run_id", pa.string()),
+                ("experiment", pa.string()),
+                ("method", pa.string()),
+                ("terrain", pa.string()),
+                ("seed", pa.int64()),
+                ("iteration", pa.int64()),
+                ("env_steps", pa.int64()),
+                ("wall_s", pa.float64()),
+                ("iteration_s", pa.float64()),
+                ("step_s", pa.float64()),
+                ("inference_s", pa.float64()),
+                ("learn_s", pa.float64()),
+                ("env_steps_per_s", pa.float64()),
+                ("episodes", pa.int64()),
+                ("return_mean", pa.float64()),
+                ("return_std", pa.float64()),
+                ("length_mean", pa.float64()),
+                ("fell_fraction", pa.float64()),
+                *[(f"term_{t}", pa.float64()) for t in _TERMS],
+                ("diverged", pa.int64()),
+                ("design_mean", pa.list_(pa.float64())),
+                ("design_std", pa.list_(pa.float64())),
+                ("design_clip_l1", pa.float64()),
+                ("design_episodes", pa.int64()),
+                ("loss_value", pa.float64()),
+                ("loss_surrogate", pa.float64()),
+                ("loss_entropy", pa.float64()),
+                ("loss_design_surrogate", pa.float64()),
+                ("loss_design_entropy", pa.float64()),
+                ("learning_rate", pa.float64()),
+                ("action_std", pa.float64()),
+                ("code_version", pa.string()),
+                ("config_hash", pa.string()),
+            ]
+        ),
+    ),
+}
+
+REWARD_TERMS = _TERMS
+
+
+class StoreError(InputError):
+    """A results file is corrupted, foreign, or of another schema version."""
+
+
+def _schema(table: str) -> tuple[int, pa.Schema]:
+    if table not in TABLES:
+        raise StoreError(f"unknown table {table!r}; coevo writes: {', '.join(TABLES)}")
+    return TABLES[table]
+
+
+class TableWriter:
+    """Appends rows to one table of one run folder (see the module docstring for the layout)."""
+
+    def __init__(self, run_dir: str | Path, table: str) -> None:
+        self.version, self.schema = _schema(table)
+        self.table = table
+        self.folder = Path(run_dir) / table
+        self.folder.mkdir(parents=True, exist_ok=True)
+        parts = sorted(self.folder.glob("part-*.parquet"))
+        self._part = len(parts) - 1 if parts else 0
+        self._rows: list[dict[str, Any]] = []
+        if parts:
+            self._rows = _read_file(parts[-1], table).to_pylist()
+            if len(self._rows) >= ROWS_PER_FILE:
+                self._part, self._rows = self._part + 1, []
+
+    def append(self, rows: Iterable[Mapping[str, Any]]) -> None:
+        """Add rows (every schema column, nothing else) and rewrite the newest part atomically."""
+        names = set(self.schema.names)
+        for row in rows:
+            if set(row) != names:
+                missing, extra = names - set(row), set(row) - names
+                raise ValueError(f"{self.table} row: missing {sorted(missing)}, unexpected {sorted(extra)}")
+            self._rows.append(dict(row))
+            if len(self._rows) == ROWS_PER_FILE:
+                self._write()
+                self._part, self._rows = self._part + 1, []
+        if self._rows:
+            self._write()
+
+    def truncate(self, column: str, keep_upto: int) -> int:
+        """Drop rows whose ``column`` exceeds ``keep_upto`` (a resumed run redoes them); returns how many went."""
+        dropped = 0
+        for path in sorted(self.folder.glob("part-*.parquet"), reverse=True):
+            rows = _read_file(path, self.table).to_pylist()
+            kept = [r for r in rows if r[column] <= keep_upto]
+            dropped += len(rows) - len(kept)
+            if len(kept) == len(rows):
+                break
+            if kept:
+                _write_atomic(path, kept, self.schema, self.table, self.version)
+            else:
+                path.unlink()
+        parts = sorted(self.folder.glob("part-*.parquet"))
+        self._part = len(parts) - 1 if parts else 0
+        self._rows = _read_file(parts[-1], self.table).to_pylist() if parts else []
+        if len(self._rows) >= ROWS_PER_FILE:
+            self._part, self._rows = self._part + 1, []
+        return dropped
+
+    def _write(self) -> None:
+        _write_atomic(self.folder / f"part-{self._part:05d}.parquet", self._rows, self.schema, self.table, self.version)
+
+
+def _write_atomic(path: Path, rows: list[dict[str, Any]], schema: pa.Schema, table: str, version: int) -> None:
+    meta = {_META_TABLE: table.encode(), _META_VERSION: str(version).encode()}
+    arrow = pa.Table.from_pylist(rows, schema=schema.with_metadata(meta))
+    tmp = path.with_name(f".{path.name}.tmp")
+    pq.write_table(arrow, tmp)
+    os.replace(tmp, path)
+
+
+def _read_file(path: Path, table: str) -> pa.Table:
+    version, schema = _schema(table)
+    try:
+        data = pq.read_table(path)
+    except Exception as err:  # pyarrow raises several types for a damaged file
+        raise StoreError(f"{path}: not a readable Parquet file ({err})") from None
+    meta = data.schema.metadata or {}
+    if meta.get(_META_TABLE) != table.encode():
+        found = meta.get(_META_TABLE, b"none").decode()
+        raise StoreError(f"{path}: not a coevo {table!r} table (its table tag is {found!r})")
+    if meta.get(_META_VERSION) != str(version).encode():
+        found = meta.get(_META_VERSION, b"none").decode()
+        raise StoreError(f"{path}: {table} schema version {found}, this coevo reads version {version}")
+    if data.schema.names != schema.names:
+        raise StoreError(f"{path}: columns differ from the {table} schema version {version}")
+    return data
+
+
+def load(path: str | Path, table: str) -> pd.DataFrame:
+    """Every ``table`` row under ``path`` (a run folder, an experiment folder or a results root), validated.
+
+    Runs are concatenated in path order; an empty result is an error naming what was looked for.
+    """
+    _schema(table)
+    root = Path(path)
+    if not root.exists():
+        raise StoreError(f"{root}: no such folder")
+    files = sorted(p for p in root.rglob(f"{table}/part-*.parquet") if not any(s.startswith(".") for s in p.parts))
+    if not files:
+        raise StoreError(f"{root}: no {table!r} table found (expected <run>/{table}/part-*.parquet)")
+    return pa.concat_tables([_read_file(f, table) for f in files]).to_pandas()

@@ -1,0 +1,128 @@
+"""SDE inside rsl-rl's stock ``OnPolicyRunner``: a PPO subclass that also learns the design policy.
+
+The runner finds it by ``cfg["algorithm"]["class_name"] = "coevo.rl.algorithm:DesignPPO"``. Control actions are
+rsl-rl's PPO with GAE, unchanged; after each PPO update the design policy (:mod:`coevo.rl.design`) takes its own
+episode-level PPO step, and both are saved in the same checkpoint. The design policy reaches the envs as their
+:class:`coevo.sim.designs.DesignSource`, so the simulation never sees a learner.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from rsl_rl.algorithms import PPO
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from coevo.config import from_dict
+from coevo.morphology.spaces import DesignConfig, DesignSpace, make_space
+from coevo.rl.config import DesignPolicyConfig
+from coevo.rl.design import DesignLearner
+
+
+class DesignPPO(PPO):
+    """rsl-rl PPO for the controller plus the SDE design policy (none for a 0-D space: plain PPO)."""
+
+    def __init__(
+        self,
+        *args: object,
+        design: dict | None = None,
+        meta: dict | None = None,
+        learn_threads: int = 1,
+        **kwargs: object,
+    ) -> None:
+        """``design``: {"space": DesignConfig dict, "policy": DesignPolicyConfig dict}; ``meta``: checkpoint tags."""
+        super().__init__(*args, **kwargs)
+        self.design_cfg = design or {"space": {"space": "fixed"}, "policy": {}}
+        self.meta = meta or {}
+        self.learn_threads = learn_threads
+        self.space: DesignSpace | None = None
+        self.designer: DesignLearner | None = None
+        self.env_steps = 0
+        self.wall_s = 0.0
+        self.env: VecEnv | None = None
+
+    @staticmethod
+    def construct_algorithm(obs: TensorDict, env: VecEnv, cfg: dict, device: str) -> DesignPPO:
+        """rsl-rl's construction (actor, critic, storage), then the design policy handed to the env."""
+        alg = PPO.construct_algorithm(obs, env, cfg, device)
+        if not isinstance(alg, DesignPPO):
+            raise TypeError("DesignPPO.construct_algorithm needs algorithm.class_name to name DesignPPO")
+        alg.attach(env, obs)
+        return alg
+
+    def attach(self, env: VecEnv, obs: TensorDict) -> None:
+        """Build the design space and, when it has dimensions, the design policy as the env's design source."""
+        self.env = env
+        self.space = make_space(from_dict(DesignConfig, self.design_cfg["space"], "design"), env.muscle_names)
+        if self.space.dim:
+            policy_cfg = from_dict(DesignPolicyConfig, self.design_cfg["policy"], "train.design_policy")
+            self.designer = DesignLearner(self.space, obs["policy"].shape[1], env.num_envs, policy_cfg)
+            env.set_design_source(self.designer)
+
+    def process_env_step(
+        self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict[str, torch.Tensor]
+    ) -> None:
+        """rsl-rl's step bookkeeping; also counts env steps."""
+        super().process_env_step(obs, rewards, dones, extras)
+        self.env_steps += int(rewards.shape[0])
+
+    def update(self) -> dict[str, float]:
+        """PPO's update, then the design policy's, on ``learn_threads`` torch threads (the sim is idle meanwhile)."""
+        threads = torch.get_num_threads()
+        torch.set_num_threads(self.learn_threads)
+        try:
+            losses = super().update()
+            if self.designer is not None:
+                losses.update(self.designer.update())
+        finally:
+            torch.set_num_threads(threads)
+        return losses
+
+    def design_summary(self) -> dict[str, np.ndarray]:
+        """The design policy's mean latent and std now (empty for a 0-D space)."""
+        if self.designer is None:
+            return {"mean": np.zeros(0), "std": np.zeros(0)}
+        return {
+            "mean": self.designer.policy.mode().numpy().astype(float),
+            "std": self.designer.policy.std.detach().numpy().astype(float),
+        }
+
+    def save(self) -> dict:
+        """rsl-rl's dict (actor and critic with their normalisers, optimiser) plus the design policy and progress."""
+        saved = super().save()
+        saved["coevo"] = {
+            "meta": self.meta,
+            "env_steps": self.env_steps,
+            "wall_s": self.wall_s,
+            "learning_rate": self.learning_rate,
+            "design": self.designer.state_dict() if self.designer is not None else None,
+            "rng": _rng_state(self.env),
+        }
+        return saved
+
+    def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
+        """Inverse of :meth:`save` (compatibility is checked before, by :func:`coevo.rl.checkpoint.load`)."""
+        it = super().load(loaded_dict, load_cfg, strict)
+        state = loaded_dict["coevo"]
+        self.env_steps = int(state["env_steps"])
+        self.wall_s = float(state["wall_s"])
+        self.learning_rate = float(state["learning_rate"])
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate
+        if self.designer is not None:
+            self.designer.load_state_dict(state["design"])
+        _set_rng_state(self.env, state["rng"])
+        return it
+
+
+def _rng_state(env: VecEnv | None) -> dict:
+    terrain = [r.bit_generator.state for r in env.batch.rngs] if env is not None and hasattr(env, "batch") else []
+    return {"torch": torch.get_rng_state(), "terrain": terrain}
+
+
+def _set_rng_state(env: VecEnv | None, state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    if env is not None and hasattr(env, "batch") and len(state["terrain"]) == len(env.batch.rngs):
+        for r, s in zip(env.batch.rngs, state["terrain"], strict=True):
+            r.bit_generator.state = s

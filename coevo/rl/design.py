@@ -1,0 +1,208 @@
+"""The SDE design policy π_θ(z | s0) and its episode-level PPO update; it is the envs' :class:`DesignSource`.
+
+One decision per episode: at each env's reset the policy samples a latent z from a Gaussian whose mean is a small
+MLP of s0 and whose log-std is a learned vector; z is clipped into the design space's latent bounds and the
+log-probability kept for PPO is that of the clipped z, the action actually applied. The space decodes z into the
+body (clipping Θ into the box); the env carries it for the whole episode.
+
+Credit: the design action's reward is the episode's **undiscounted return**, the quantity the runs report and the
+sweep's CMA-ES maximises, so the design policy and the outer loop optimise the same thing. Its baseline is a
+**running mean** of finished returns (updated per episode with weight ``1 - baseline_decay``), taken when the
+episode finishes: s0 hardly varies between episodes (the same keyframe, on walk the same ground), so a learned
+V(s0) would only be a slower running mean, and a running mean tracks the controller's improvement, which makes
+returns drift upward over training. Advantages are then normalised over the buffer.
+
+The buffer holds finished episodes across iterations (an episode grows to 1000 steps, longer than a rollout).
+Stale samples: each keeps the log-probability it was sampled with, so PPO's ratio corrects for the policy having
+moved since and its clip stops an old sample from pushing further; episodes older than ``max_age`` iterations are
+dropped, and only the newest ``buffer`` are kept. Diverged episodes are counted but never used: their return says
+nothing about the body.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from rsl_rl.modules import MLP, EmpiricalNormalization
+from torch import nn
+
+from coevo.morphology.spaces import DesignSpace
+from coevo.rl.config import DesignPolicyConfig
+
+
+class DesignPolicy(nn.Module):
+    """Gaussian π_θ(z | s0): mean MLP(normalised s0), initially 0 (the unmodified body); learned log-std."""
+
+    def __init__(self, obs_dim: int, lower: np.ndarray, upper: np.ndarray, cfg: DesignPolicyConfig) -> None:
+        super().__init__()
+        dim = len(lower)
+        # s0 is normalised with the statistics of the first batch of resets, then frozen: a normaliser that kept
+        # moving would shift the policy under the stored log-probabilities.
+        self.normalizer = EmpiricalNormalization(obs_dim, until=1)
+        self.mlp = MLP(obs_dim, dim, list(cfg.hidden), "elu")
+        nn.init.zeros_(self.mlp[-1].weight)
+        nn.init.zeros_(self.mlp[-1].bias)
+        self.log_std = nn.Parameter(torch.full((dim,), math.log(cfg.init_std)))
+        self.min_log_std = math.log(cfg.min_std)
+        self.register_buffer("lower", torch.as_tensor(lower, dtype=torch.float32))
+        self.register_buffer("upper", torch.as_tensor(upper, dtype=torch.float32))
+
+    @property
+    def std(self) -> torch.Tensor:
+        """(dim,) current standard deviation."""
+        return self.log_std.clamp(min=self.min_log_std).exp()
+
+    def mean(self, s0: torch.Tensor) -> torch.Tensor:
+        """(B, dim) the Gaussian's mean (unclipped)."""
+        return self.mlp(self.normalizer(s0))
+
+    def log_prob(self, s0: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """(B,) log-density of the applied latents ``z``."""
+        return torch.distributions.Normal(self.mean(s0), self.std, validate_args=False).log_prob(z).sum(-1)
+
+    @torch.no_grad()
+    def sample(self, s0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Latents clipped into the latent bounds, and their log-probabilities."""
+        self.normalizer.update(s0)
+        z = self.mean(s0) + self.std * torch.randn(s0.shape[0], self.lower.shape[0])
+        z = torch.maximum(torch.minimum(z, self.upper), self.lower)
+        return z, self.log_prob(s0, z)
+
+    @torch.no_grad()
+    def mode(self, s0: torch.Tensor | None = None) -> torch.Tensor:
+        """(dim,) the design at ``s0`` (default: the mean start state), clipped into the bounds."""
+        s0 = self.normalizer.mean[None] if s0 is None else s0
+        return torch.maximum(torch.minimum(self.mean(s0)[0], self.upper), self.lower)
+
+
+@dataclass
+class _Episode:
+    s0: np.ndarray
+    z: np.ndarray
+    log_prob: float
+    advantage: float
+    iteration: int
+
+
+class DesignLearner:
+    """The design policy, its optimiser and episode buffer: a :class:`coevo.sim.designs.DesignSource`."""
+
+    def __init__(self, space: DesignSpace, obs_dim: int, num_envs: int, cfg: DesignPolicyConfig) -> None:
+        self.space = space
+        self.cfg = cfg
+        self.policy = DesignPolicy(obs_dim, space.lower, space.upper, cfg)
+        self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=cfg.learning_rate)
+        self.iteration = 0
+        self.baseline: float | None = None
+        self.buffer: deque[_Episode] = deque(maxlen=cfg.buffer)
+        # The decision of each env's running episode: s0, z, log-prob, the iteration it was drawn in.
+        self._s0 = np.zeros((num_envs, obs_dim), dtype=np.float32)
+        self._z = np.zeros((num_envs, space.dim), dtype=np.float32)
+        self._logp = np.zeros(num_envs, dtype=np.float32)
+        self._drawn_in = np.zeros(num_envs, dtype=np.int64)
+        self._live = np.zeros(num_envs, dtype=bool)
+        self.stats = {"designs": 0, "clip_l1": 0.0, "episodes": 0, "diverged": 0}
+
+    # -- DesignSource ------------------------------------------------------------------------------------------
+    def next_designs(self, env_ids: np.ndarray, s0: np.ndarray) -> np.ndarray:
+        """Sample a latent per env, decode it; remember the decision until its episode ends."""
+        # Called from inside the runner's inference mode: leave it, so the normaliser's buffers stay normal tensors.
+        with torch.inference_mode(False):
+            z, logp = self.policy.sample(torch.as_tensor(s0, dtype=torch.float32))
+        z_np = z.numpy().astype(np.float64)
+        decoded = self.space.decode(z_np)
+        self._s0[env_ids], self._z[env_ids], self._logp[env_ids] = s0, z.numpy(), logp.numpy()
+        self._drawn_in[env_ids] = self.iteration
+        self._live[env_ids] = True
+        self.stats["designs"] += len(env_ids)
+        self.stats["clip_l1"] += float(decoded.clip_l1.sum())
+        return decoded.triads
+
+    def episodes_ended(
+        self, env_ids: np.ndarray, returns: np.ndarray, lengths: np.ndarray, diverged: np.ndarray
+    ) -> None:
+        """Store each finished episode's decision with its advantage over the running-mean baseline."""
+        for i, ret, div in zip(env_ids, returns, diverged, strict=True):
+            if not self._live[i]:
+                continue
+            self._live[i] = False
+            if div:
+                self.stats["diverged"] += 1
+                continue
+            ret = float(ret)
+            self.baseline = ret if self.baseline is None else self.baseline
+            advantage = ret - self.baseline
+            d = self.cfg.baseline_decay
+            self.baseline = d * self.baseline + (1 - d) * ret
+            self.buffer.append(_Episode(self._s0[i].copy(), self._z[i].copy(), float(self._logp[i]), advantage,
+                                        int(self._drawn_in[i])))  # fmt: skip
+            self.stats["episodes"] += 1
+
+    # -- learning ----------------------------------------------------------------------------------------------
+    def update(self) -> dict[str, float]:
+        """One PPO update of the design policy over the buffer; called once per training iteration."""
+        self.iteration += 1
+        while self.buffer and self.buffer[0].iteration < self.iteration - self.cfg.max_age:
+            self.buffer.popleft()
+        out = {"design_surrogate": 0.0, "design_entropy": 0.0, "design_buffer": float(len(self.buffer))}
+        if len(self.buffer) < self.cfg.min_episodes:
+            return out
+        s0 = torch.as_tensor(np.stack([e.s0 for e in self.buffer]))
+        z = torch.as_tensor(np.stack([e.z for e in self.buffer]))
+        old = torch.as_tensor([e.log_prob for e in self.buffer])
+        adv = torch.as_tensor([e.advantage for e in self.buffer], dtype=torch.float32)
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8) if len(adv) > 1 else adv * 0
+        for _ in range(self.cfg.epochs):
+            ratio = torch.exp(self.policy.log_prob(s0, z) - old)
+            clipped = ratio.clamp(1 - self.cfg.clip, 1 + self.cfg.clip)
+            surrogate = -torch.min(ratio * adv, clipped * adv).mean()
+            entropy = 0.5 + 0.5 * math.log(2 * math.pi) + self.policy.log_std.clamp(min=self.policy.min_log_std)
+            loss = surrogate - self.cfg.entropy_coef * entropy.sum()
+            self.optimizer.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(self.policy.parameters(), 1.0)
+            self.optimizer.step()
+        out["design_surrogate"] = float(surrogate.detach())
+        out["design_entropy"] = float(entropy.sum().detach())
+        return out
+
+    def take_stats(self) -> dict[str, float]:
+        """Designs drawn, mean clipping, episodes used and diverged since the last call."""
+        s, self.stats = self.stats, {"designs": 0, "clip_l1": 0.0, "episodes": 0, "diverged": 0}
+        s["clip_l1"] = s["clip_l1"] / s["designs"] if s["designs"] else 0.0
+        return s
+
+    # -- checkpoints -------------------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """Everything needed to continue: policy, optimiser, baseline, iteration and the episode buffer."""
+        buf = list(self.buffer)
+        return {
+            "policy": self.policy.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "iteration": self.iteration,
+            "baseline": self.baseline,
+            "buffer": {
+                "s0": torch.as_tensor(np.stack([e.s0 for e in buf])) if buf else torch.zeros(0),
+                "z": torch.as_tensor(np.stack([e.z for e in buf])) if buf else torch.zeros(0),
+                "log_prob": torch.as_tensor([e.log_prob for e in buf]),
+                "advantage": torch.as_tensor([e.advantage for e in buf]),
+                "iteration": torch.as_tensor([e.iteration for e in buf], dtype=torch.long),
+            },
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Inverse of :meth:`state_dict`."""
+        self.policy.load_state_dict(state["policy"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.iteration = int(state["iteration"])
+        self.baseline = state["baseline"]
+        b = state["buffer"]
+        self.buffer.clear()
+        for j in range(len(b["log_prob"])):
+            self.buffer.append(_Episode(b["s0"][j].numpy(), b["z"][j].numpy(), float(b["log_prob"][j]),
+                                        float(b["advantage"][j]), int(b["iteration"][j])))  # fmt: skip
+        self._live[:] = False  # episodes in flight at the checkpoint are restarted

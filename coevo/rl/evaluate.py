@@ -1,0 +1,184 @@
+"""Deterministic evaluation of a trained controller on a given body: ``coevo eval``, and the sweep's workers.
+
+The controller acts with its mean (no exploration noise). E episodes run side by side, episode i in env i seeded
+``seed + i`` (its terrain draws), each stopped at its first end, so two evaluations with the same seeds meet the
+same ground. :func:`evaluate_in_myosuite` runs the same episodes in MyoSuite's own ``gym.make`` env with the body's
+rows written into its model: from the same seed it gives the same return, a cross-check a user can run.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from rsl_rl.models import MLPModel
+from tensordict import TensorDict
+
+from coevo.config import from_dict
+from coevo.errors import InputError
+from coevo.experiment import ExperimentConfig
+from coevo.morphology.spaces import DesignSpace
+from coevo.rl import checkpoint
+from coevo.rl.design import DesignPolicy
+from coevo.sim.myoleg import load_model
+from coevo.sim.task import TaskConfig
+from coevo.sim.vecenv import MyoLegVecEnv, SimConfig, design_observation
+
+
+@dataclass
+class Controller:
+    """A trained control policy with what it was trained for (loaded from a checkpoint)."""
+
+    actor: MLPModel
+    cfg: ExperimentConfig
+    space: DesignSpace
+    design_policy: DesignPolicy | None
+    path: str
+    iteration: int
+
+    @torch.inference_mode()
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        """Deterministic excitations (the Gaussian's mean) for observations ``obs``."""
+        return self.actor(obs)
+
+    def default_z(self) -> np.ndarray:
+        """The design policy's mean latent (zeros, the unmodified body, for a 0-D space)."""
+        if self.design_policy is None:
+            return np.zeros(self.space.dim)
+        return self.design_policy.mode().numpy().astype(float)
+
+
+def load_controller(path: str | Path) -> Controller:
+    """The controller and design policy of a checkpoint (file, or run folder: its newest), checked and safe."""
+    from coevo.rl.train import design_space, run_meta, runner_config
+
+    data = checkpoint.read(path)
+    meta = data["coevo"]["meta"]
+    cfg = from_dict(ExperimentConfig, meta["config"])
+    space = design_space(cfg)  # a spectral space re-reads design.basis: it must be the basis trained with
+    checkpoint.check_compatible(meta, run_meta(cfg, space), data["path"])
+    model = load_model()
+    obs = TensorDict(
+        {"policy": torch.zeros(1, int(meta["policy_dim"])), "design": torch.zeros(1, model.nu * 3)}, batch_size=[1]
+    )
+    actor_cfg = dict(runner_config(cfg, meta)["actor"])
+    actor_cfg.pop("class_name")
+    actor = MLPModel(obs, {"actor": ["policy", "design"]}, "actor", model.nu, **actor_cfg)
+    actor.load_state_dict(data["actor_state_dict"])
+    actor.eval()
+    policy = None
+    if space.dim:
+        policy = DesignPolicy(int(meta["policy_dim"]), space.lower, space.upper, cfg.train.design_policy)
+        policy.load_state_dict(data["coevo"]["design"]["policy"])
+        policy.eval()
+    return Controller(actor, cfg, space, policy, data["path"], int(data["iter"]))
+
+
+def design_from_file(path: str | Path, space: DesignSpace) -> np.ndarray:
+    """Per-muscle triads from a JSON file with ``z`` (e.g. a run's ``learned_design.json``) or ``triads``."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise InputError(f"--design {path}: not a readable JSON file ({err})") from None
+    if isinstance(data, dict) and "z" in data:
+        return space.decode(np.asarray(data["z"], dtype=float)).triads
+    if isinstance(data, dict) and "triads" in data:
+        triads = np.asarray(data["triads"], dtype=float)
+        if triads.shape != (len(space.muscle_names), 3):
+            raise InputError(f"--design {path}: triads must be ({len(space.muscle_names)}, 3), got {triads.shape}")
+        from coevo.morphology.triad import clip_triads
+
+        return clip_triads(triads, space.muscle_names, strict=True).triads
+    raise InputError(f"--design {path}: expected a JSON object with 'z' or 'triads'")
+
+
+def _summary(episodes: list[dict[str, float]], diverged: int) -> dict[str, Any]:
+    ret = np.array([e["return"] for e in episodes])
+    return {
+        "episodes": len(episodes),
+        "return_mean": float(ret.mean()),
+        "return_std": float(ret.std()),
+        "length_mean": float(np.mean([e["length"] for e in episodes])),
+        "fell_fraction": float(np.mean([e["fell"] for e in episodes])),
+        "diverged": diverged,
+        "per_episode": episodes,
+    }
+
+
+def evaluate(
+    controller: Controller,
+    triads: np.ndarray,
+    terrain: str,
+    episodes: int = 8,
+    seed: int = 0,
+    task: TaskConfig | None = None,
+    threads: int = 1,
+) -> dict[str, Any]:
+    """E deterministic episodes of ``controller`` on the body ``triads``: mean and spread of return, length, falls."""
+    if episodes < 1:
+        raise InputError(f"episodes must be >= 1, got {episodes}")
+    task = task or controller.cfg.task
+    env = MyoLegVecEnv(terrain, SimConfig(num_envs=episodes, threads=threads, seed=seed), task, designs=triads)
+    finished: dict[int, dict[str, float]] = {}
+    diverged = 0
+    obs = env.get_observations()
+    try:
+        for _ in range(task.max_episode_steps):
+            obs, _, dones, extras = env.step(controller.act(obs))
+            diverged += int(extras["diverged"].sum())
+            log = extras["log"]
+            for j, i in enumerate(np.flatnonzero(dones.numpy())):
+                if i not in finished:
+                    finished[int(i)] = {
+                        "seed": seed + int(i),
+                        "return": float(log["Episode/return"][j]),
+                        "length": float(log["Episode/length"][j]),
+                        "fell": float(log["Episode/fell"][j]),
+                    }
+            if len(finished) == episodes:
+                break
+    finally:
+        env.close()
+    return _summary([finished[i] for i in sorted(finished)], diverged)
+
+
+def evaluate_in_myosuite(
+    controller: Controller, triads: np.ndarray, terrain: str, episodes: int = 8, seed: int = 0
+) -> dict[str, Any]:
+    """The same episodes in MyoSuite's ``gym.make`` env with the body's rows written into its model."""
+    import gymnasium as gym
+    import myosuite  # noqa: F401  (registers the envs)
+
+    from coevo.morphology.triad import MuscleParams
+    from coevo.sim.terrain import TERRAINS
+
+    if controller.cfg.task != TaskConfig():
+        raise InputError(
+            "--in-myosuite needs the task section at MyoSuite's registered values (the checkpoint's differ)"
+        )
+    design = torch.as_tensor(design_observation(triads)[None], dtype=torch.float32)
+    rows: list[dict[str, float]] = []
+    for i in range(episodes):
+        env = gym.make(TERRAINS[terrain])
+        gain, bias = MuscleParams(env.unwrapped.model).rows(triads)
+        env.unwrapped.model.actuator_gainprm[:] = gain
+        env.unwrapped.model.actuator_biasprm[:] = bias
+        o, _ = env.reset(seed=seed + i)
+        total, length, fell = 0.0, 0, False
+        while True:
+            obs = TensorDict(
+                {"policy": torch.as_tensor(o, dtype=torch.float32)[None], "design": design}, batch_size=[1]
+            )
+            o, r, term, trunc, _ = env.step(controller.act(obs)[0].numpy())
+            total, length = total + float(r), length + 1
+            if term or trunc:
+                fell = bool(term)
+                break
+        env.close()
+        rows.append({"seed": seed + i, "return": total, "length": float(length), "fell": float(fell)})
+    return _summary(rows, 0)

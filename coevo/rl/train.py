@@ -1,0 +1,328 @@
+"""``coevo train``: SDE co-design (or a baseline) on rsl-rl PPO, with checkpoints, exact resume and a training table.
+
+:func:`train` builds the env of the config, rsl-rl's runner with :class:`~coevo.rl.algorithm.DesignPPO`, and runs
+the stock learning loop; every iteration appends one row to ``<run>/training/`` (:mod:`coevo.results.store`) and
+prints one progress line. ``--resume`` continues a run from its newest checkpoint: models, optimisers, the design
+policy and its buffer, iteration, env steps, wall time and RNG states come back, rows after the checkpoint are
+dropped (they are redone), and the episodes in flight at the checkpoint start afresh.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import subprocess
+import sys
+import time
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+import torch
+import yaml
+
+from coevo import __version__
+from coevo.config import ConfigError, load_config, to_dict, write_config
+from coevo.experiment import ExperimentConfig, make_env, method_name
+from coevo.morphology.spaces import DesignSpace, make_space
+from coevo.results.store import REWARD_TERMS, TableWriter
+from coevo.rl import checkpoint
+from coevo.rl.runner import Iteration, Runner
+from coevo.sim.myoleg import load_model
+
+#: Keys a resumed run may change: its budget and checkpointing, nothing that shapes what is learned.
+RESUMABLE_KEYS = ("train.iterations", "train.env_steps", "train.checkpoint_every", "train.keep_checkpoints")
+
+
+def _flat(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in tree.items():
+        key = f"{prefix}.{k}" if prefix else k
+        out.update(_flat(v, key) if isinstance(v, dict) else {key: v})
+    return out
+
+
+def config_hash(cfg: ExperimentConfig) -> str:
+    """Identity of what a run learns: the effective config without its budget and checkpoint keys."""
+    flat = {k: v for k, v in _flat(to_dict(cfg)).items() if k not in RESUMABLE_KEYS}
+    return hashlib.sha256(yaml.safe_dump(flat, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def code_version() -> str:
+    """Coevo's version, with the git commit when running from a checkout."""
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True,
+            timeout=5, check=True,
+        ).stdout.strip()  # fmt: skip
+        return f"{__version__}+g{sha}"
+    except (OSError, subprocess.SubprocessError):
+        return __version__
+
+
+def design_space(cfg: ExperimentConfig) -> DesignSpace:
+    """The config's design space for MyoLeg (loads and checks the basis: errors come before any work)."""
+    model = load_model()
+    return make_space(cfg.design, [model.actuator(i).name for i in range(model.nu)])
+
+
+def run_meta(cfg: ExperimentConfig, space: DesignSpace) -> dict[str, Any]:
+    """What a checkpoint is made for: observation layout, design space, basis identity, and the config."""
+    from coevo.sim.task import OBS_KEYS, TaskConfig, WalkTask
+
+    task = WalkTask(load_model(), TaskConfig(), "walk")
+    layout = ",".join(f"{k}:{task.layout[k].stop - task.layout[k].start}" for k in OBS_KEYS)
+    return {
+        "format": checkpoint.FORMAT,
+        "coevo_version": __version__,
+        "method": method_name(cfg),
+        "terrain": cfg.terrain,
+        "obs_layout": f"policy[{layout}] design[{len(space.muscle_names) * 3}]",
+        "policy_dim": task.obs_dim,
+        "design_space": {**space.describe(), "params": ",".join(space.params)},
+        "basis_sha256": checkpoint.file_sha256(cfg.design.basis) if cfg.design.space == "spectral" else None,
+        "config": to_dict(cfg),
+    }
+
+
+def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]:
+    """rsl-rl's runner dict for a config (a fresh dict each call: the runner mutates it)."""
+    t, net, ppo = cfg.train, cfg.train.network, cfg.train.ppo
+    groups = ["policy", "design"]
+    return {
+        "num_steps_per_env": t.steps_per_env,
+        "save_interval": t.checkpoint_every,
+        "obs_groups": {"actor": groups, "critic": groups},
+        "actor": {
+            "class_name": "rsl_rl.models.MLPModel",
+            "hidden_dims": list(net.actor_hidden),
+            "activation": net.activation,
+            "obs_normalization": net.obs_normalization,
+            "distribution_cfg": {"class_name": "rsl_rl.modules.GaussianDistribution", "init_std": net.init_noise_std},
+        },
+        "critic": {
+            "class_name": "rsl_rl.models.MLPModel",
+            "hidden_dims": list(net.critic_hidden),
+            "activation": net.activation,
+            "obs_normalization": net.obs_normalization,
+        },
+        "algorithm": {
+            "class_name": "coevo.rl.algorithm:DesignPPO",
+            "num_learning_epochs": ppo.epochs,
+            "num_mini_batches": ppo.mini_batches,
+            "clip_param": ppo.clip,
+            "gamma": ppo.gamma,
+            "lam": ppo.lam,
+            "value_loss_coef": ppo.value_loss_coef,
+            "entropy_coef": ppo.entropy_coef,
+            "learning_rate": ppo.learning_rate,
+            "max_grad_norm": ppo.max_grad_norm,
+            "schedule": ppo.schedule,
+            "desired_kl": ppo.desired_kl,
+            "design": {"space": to_dict(cfg.design), "policy": to_dict(t.design_policy)},
+            "meta": meta,
+            "learn_threads": t.learn_threads or cfg.sim.threads,
+        },
+        "logger": "tensorboard",
+        "check_for_nan": True,
+    }
+
+
+def default_run_dir(cfg: ExperimentConfig, root: str | Path = "results") -> Path:
+    """``results/<experiment>/<terrain>-seed<seed>-<UTC time>/``."""
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    return Path(root) / (cfg.train.experiment or method_name(cfg)) / f"{cfg.terrain}-seed{cfg.train.seed}-{stamp}"
+
+
+def resume_config(run_dir: str | Path, overrides: Iterable[str] = ()) -> ExperimentConfig:
+    """A run's own config, with only its budget and checkpoint keys open to ``overrides``."""
+    path = Path(run_dir) / "config.yaml"
+    if not path.is_file():
+        raise ConfigError(f"--resume {run_dir}: no config.yaml there (not a coevo train run folder)")
+    stored = load_config(ExperimentConfig, path)
+    cfg = load_config(ExperimentConfig, path, overrides)
+    changed = [k for k, v in _flat(to_dict(cfg)).items() if _flat(to_dict(stored))[k] != v]
+    frozen = [k for k in changed if k not in RESUMABLE_KEYS]
+    if frozen:
+        raise ConfigError(
+            f"--resume keeps the run's config; '{frozen[0]}' cannot change (only {', '.join(RESUMABLE_KEYS)} can)"
+        )
+    return cfg
+
+
+class _Recorder:
+    """Turns each iteration into a training-table row and a progress line; prunes old checkpoints."""
+
+    def __init__(self, cfg: ExperimentConfig, run_dir: Path, writer: TableWriter, stream: TextIO | None) -> None:
+        self.cfg = cfg
+        self.run_dir = run_dir
+        self.writer = writer
+        self.stream = stream
+        self.runner: Runner | None = None
+        self.fixed = {
+            "run_id": run_dir.name,
+            "experiment": cfg.train.experiment or method_name(cfg),
+            "method": method_name(cfg),
+            "terrain": cfg.terrain,
+            "seed": cfg.train.seed,
+            "code_version": code_version(),
+            "config_hash": config_hash(cfg),
+        }
+        self.session_start = time.perf_counter()
+        self.session_its = 0
+        self.last_return = math.nan
+
+    def start(self, runner: Runner) -> None:
+        self.runner = runner
+        self.last = time.perf_counter()
+        self.last_step_s = runner.env.step_seconds
+
+    def __call__(self, rec: Iteration) -> None:
+        alg = self.runner.alg
+        now = time.perf_counter()
+        iteration_s, self.last = now - self.last, now
+        alg.wall_s += iteration_s
+        env = self.runner.env
+        step_s, self.last_step_s = env.step_seconds - self.last_step_s, env.step_seconds
+        ep = rec.episodes
+        n_ep = len(ep["return"]) if "return" in ep else 0
+
+        def mean(key: str) -> float:
+            return float(ep[key].double().mean()) if n_ep else math.nan
+
+        design = alg.design_summary()
+        stats = alg.designer.take_stats() if alg.designer is not None else {"clip_l1": 0.0, "episodes": 0}
+        steps = self.cfg.train.steps_per_env * env.num_envs
+        row = {
+            **self.fixed,
+            "iteration": rec.it,
+            "env_steps": alg.env_steps,
+            "wall_s": alg.wall_s,
+            "iteration_s": iteration_s,
+            "step_s": step_s,
+            "inference_s": max(rec.collect_s - step_s, 0.0),
+            "learn_s": rec.learn_s,
+            "env_steps_per_s": steps / iteration_s,
+            "episodes": n_ep,
+            "return_mean": mean("return"),
+            "return_std": float(ep["return"].double().std()) if n_ep > 1 else math.nan,
+            "length_mean": mean("length"),
+            "fell_fraction": mean("fell"),
+            **{f"term_{t}": mean(t) for t in REWARD_TERMS},
+            "diverged": rec.diverged,
+            "design_mean": design["mean"].tolist(),
+            "design_std": design["std"].tolist(),
+            "design_clip_l1": float(stats["clip_l1"]),
+            "design_episodes": int(stats["episodes"]),
+            "loss_value": rec.losses.get("value", math.nan),
+            "loss_surrogate": rec.losses.get("surrogate", math.nan),
+            "loss_entropy": rec.losses.get("entropy", math.nan),
+            "loss_design_surrogate": rec.losses.get("design_surrogate", math.nan),
+            "loss_design_entropy": rec.losses.get("design_entropy", math.nan),
+            "learning_rate": rec.learning_rate,
+            "action_std": rec.action_std,
+        }
+        self.writer.append([row])
+        if n_ep:
+            self.last_return = row["return_mean"]
+        self.session_its += 1
+        self._prune(saving=rec.it % self.cfg.train.checkpoint_every == 0)
+        if self.stream is not None:
+            self.stream.write(self._line(rec, row, design) + "\n")
+            self.stream.flush()
+
+    def _line(self, rec: Iteration, row: dict[str, Any], design: dict[str, np.ndarray]) -> str:
+        per_it = (time.perf_counter() - self.session_start) / self.session_its
+        eta = time.strftime("%H:%M:%S", time.gmtime(per_it * (rec.total_it - rec.it - 1)))
+        text = (
+            f"[{row['method']} {row['terrain']}] it {rec.it + 1}/{rec.total_it}  env steps {row['env_steps']:,}  "
+            f"{row['env_steps_per_s']:,.0f}/s  return {self.last_return:8.2f}  length {row['length_mean']:6.1f}"
+        )
+        if len(design["mean"]):
+            text += f"  design |z| {np.linalg.norm(design['mean']):.3f} std {design['std'].mean():.3f}"
+        return text + f"  ETA {eta}"
+
+    def _prune(self, saving: bool) -> None:
+        found = checkpoint.checkpoints(self.run_dir)
+        keep = self.cfg.train.keep_checkpoints - (1 if saving else 0)
+        for path in found[: max(len(found) - keep, 0)]:
+            path.unlink(missing_ok=True)
+
+
+def learned_design(alg: Any) -> dict[str, Any]:
+    """The design policy's mean z, its triad per muscle group and how much was clipped.
+
+    For a 0-D space (``fixed``) this is the unmodified body.
+    """
+    space: DesignSpace = alg.space
+    z = alg.design_summary()["mean"]
+    decoded = space.decode(z)
+    groups = space.groups
+    triads = decoded.triads[groups.representatives]
+    return {
+        "space": space.name,
+        "dim": space.dim,
+        "z": z.tolist(),
+        "std": alg.design_summary()["std"].tolist(),
+        "clip_l1": float(decoded.clip_l1),
+        "clip_max": float(decoded.clip_max),
+        "groups": {
+            g: dict(zip(("sigma", "nu", "kappa"), map(float, t), strict=True))
+            for g, t in zip(groups.group_names, triads, strict=True)
+        },  # fmt: skip
+    }
+
+
+def train(
+    cfg: ExperimentConfig, run_dir: str | Path, resume: bool = False, stream: TextIO | None = sys.stderr
+) -> dict[str, Any]:
+    """Train (or, with ``resume``, continue) the run in ``run_dir``; return its summary and learned design."""
+    run_dir = Path(run_dir)
+    space = design_space(cfg)  # basis and space errors before any work
+    meta = run_meta(cfg, space)
+    if resume:
+        saved = checkpoint.read(run_dir)
+        checkpoint.check_compatible(saved["coevo"]["meta"], meta, saved["path"])
+    elif checkpoint.checkpoints(run_dir) or (run_dir / "training").exists():
+        raise ConfigError(f"{run_dir} already holds a run; continue it with --resume {run_dir} or choose another --out")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_config(cfg, run_dir / "config.yaml")
+
+    torch.manual_seed(cfg.train.seed)
+    torch.set_num_threads(1)  # rollout inference on one thread; the update sets learn_threads
+    env = make_env(cfg)
+    writer = TableWriter(run_dir, "training")
+    recorder = _Recorder(cfg, run_dir, writer, stream)
+    runner = Runner(env, runner_config(cfg, meta), run_dir, recorder)
+    start_it = 0
+    if resume:
+        runner.restore(saved)
+        start_it = runner.current_learning_iteration
+        writer.truncate("iteration", start_it - 1)
+        env.reset()  # the episodes in flight at the checkpoint start afresh (their designs drawn again)
+    total = cfg.train.total_iterations(cfg.sim.num_envs)
+    remaining = total - start_it
+    try:
+        if remaining > 0:
+            recorder.start(runner)
+            runner.learn(remaining)
+        elif stream is not None:
+            stream.write(f"{run_dir}: already at iteration {start_it} of {total}; nothing to do\n")
+    finally:
+        env.close()
+    recorder._prune(saving=False)
+    design = learned_design(runner.alg)
+    (run_dir / "learned_design.json").write_text(json.dumps(design, indent=1) + "\n")
+    return {
+        "run_dir": str(run_dir),
+        "method": method_name(cfg),
+        "terrain": cfg.terrain,
+        "iterations": total,
+        "env_steps": runner.alg.env_steps,
+        "wall_s": runner.alg.wall_s,
+        "final_return": recorder.last_return,
+        "checkpoint": str(checkpoint.checkpoints(run_dir)[-1]) if checkpoint.checkpoints(run_dir) else None,
+        "design": design,
+    }
