@@ -242,7 +242,7 @@ def cmd_train(args: argparse.Namespace) -> None:
     else:
         cfg = _config(args)
         run_dir = Path(args.out) if args.out else default_run_dir(cfg)
-    result = train(cfg, run_dir, resume=bool(args.resume))
+    result = train(cfg, run_dir, resume=bool(args.resume), stream=sys.stderr)
     design = result["design"]
     lines = [
         f"{result['method']} on {result['terrain']}: {result['iterations']} iterations, {result['env_steps']:,} env "

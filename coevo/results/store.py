@@ -173,7 +173,11 @@ def load(path: str | Path, table: str) -> pd.DataFrame:
     root = Path(path)
     if not root.exists():
         raise StoreError(f"{root}: no such folder")
-    files = sorted(p for p in root.rglob(f"{table}/part-*.parquet") if not any(s.startswith(".") for s in p.parts))
+    files = sorted(
+        p
+        for p in root.rglob(f"{table}/part-*.parquet")
+        if not any(s.startswith(".") for s in p.relative_to(root).parts)
+    )
     if not files:
         raise StoreError(f"{root}: no {table!r} table found (expected <run>/{table}/part-*.parquet)")
     return pa.concat_tables([_read_file(f, table) for f in files]).to_pandas()

@@ -8,6 +8,7 @@ rows written into its model: from the same seed it gives the same return, a cros
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -157,7 +158,8 @@ def evaluate_in_myosuite(
     from coevo.morphology.triad import MuscleParams
     from coevo.sim.terrain import TERRAINS
 
-    if controller.cfg.task != TaskConfig():
+    task = controller.cfg.task
+    if dataclasses.replace(task, max_episode_steps=TaskConfig().max_episode_steps) != TaskConfig():
         raise InputError(
             "--in-myosuite needs the task section at MyoSuite's registered values (the checkpoint's differ)"
         )
@@ -176,7 +178,7 @@ def evaluate_in_myosuite(
             )
             o, r, term, trunc, _ = env.step(controller.act(obs)[0].numpy())
             total, length = total + float(r), length + 1
-            if term or trunc:
+            if term or trunc or length >= task.max_episode_steps:
                 fell = bool(term)
                 break
         env.close()

@@ -13,7 +13,6 @@ import hashlib
 import json
 import math
 import subprocess
-import sys
 import time
 from collections.abc import Iterable
 from pathlib import Path
@@ -276,9 +275,12 @@ def learned_design(alg: Any) -> dict[str, Any]:
 
 
 def train(
-    cfg: ExperimentConfig, run_dir: str | Path, resume: bool = False, stream: TextIO | None = sys.stderr
+    cfg: ExperimentConfig, run_dir: str | Path, resume: bool = False, stream: TextIO | None = None
 ) -> dict[str, Any]:
-    """Train (or, with ``resume``, continue) the run in ``run_dir``; return its summary and learned design."""
+    """Train (or, with ``resume``, continue) the run in ``run_dir``; return its summary and learned design.
+
+    One progress line per iteration goes to ``stream`` (none by default; the CLI passes stderr).
+    """
     run_dir = Path(run_dir)
     space = design_space(cfg)  # basis and space errors before any work
     meta = run_meta(cfg, space)

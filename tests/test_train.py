@@ -1,0 +1,334 @@
+"""coevo train / eval on tiny real budgets: real MyoLeg, real rsl-rl runner, real Parquet files."""
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pyarrow.dataset as ds
+import pytest
+import torch
+
+from coevo.cli import main
+from coevo.config import ConfigError
+from coevo.experiment import load, method_name
+from coevo.morphology.spectral import BasisConfig, compute_basis
+from coevo.morphology.triad import LOWER, UPPER
+from coevo.results import store
+from coevo.rl import checkpoint
+from coevo.rl.checkpoint import CheckpointError
+from coevo.rl.config import DesignPolicyConfig
+from coevo.rl.design import DesignLearner
+from coevo.rl.evaluate import evaluate, evaluate_in_myosuite, load_controller
+from coevo.rl.train import resume_config, train
+from coevo.sim.myoleg import load_model
+from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
+
+# Episodes of at most 10 steps end inside each 8-step rollout, so design updates happen from the first iterations.
+TINY = [
+    "sim.num_envs=4",
+    "sim.threads=1",
+    "task.max_episode_steps=10",
+    "train.steps_per_env=8",
+    "train.iterations=2",
+    "train.checkpoint_every=2",
+    "train.network.actor_hidden=[32,32]",
+    "train.network.critic_hidden=[32,32]",
+    "train.ppo.epochs=1",
+    "train.ppo.mini_batches=2",
+    "train.design_policy.hidden=[16]",
+    "train.design_policy.min_episodes=1",
+]
+
+
+@pytest.fixture(scope="session")
+def asym_basis_file(tmp_path_factory):
+    basis = compute_basis(load_model(), BasisConfig(samples=1000, seed=4, symmetric=False), "x", progress=False)
+    return basis.save(tmp_path_factory.mktemp("basis-asym") / "basis.npz")
+
+
+def tiny(name, basis, *more):
+    return load(name, [*TINY, f"design.basis={basis}", *more])
+
+
+@pytest.fixture(scope="module")
+def sde_run(small_basis_file, tmp_path_factory):
+    run = tmp_path_factory.mktemp("runs") / "sde"
+    result = train(tiny("default", small_basis_file, "train.iterations=3"), run, stream=None)
+    return run, result
+
+
+@pytest.mark.parametrize(
+    ("name", "extra", "method", "dim"),
+    [
+        ("default", [], "sde", 15),
+        ("fixed", [], "fixed", 0),
+        ("direct", [], "direct", 240),
+        ("sigma_only", [], "sigma_only", 5),
+        ("nu_only", [], "nu_only", 5),
+        ("kappa_only", [], "kappa_only", 5),
+        ("no_symmetry", [], "no_symmetry", 15),
+        ("default", ["design.k=3"], "sde-k3", 9),
+        ("default", ["terrain=rough"], "sde", 15),
+    ],
+)
+def test_every_shipped_method_trains_and_writes_rows_and_a_checkpoint(
+    name, extra, method, dim, small_basis_file, asym_basis_file, tmp_path
+):
+    basis = asym_basis_file if name == "no_symmetry" else small_basis_file
+    cfg = tiny(name, basis, *extra)
+    assert method_name(cfg) == method
+    result = train(cfg, tmp_path / "run", stream=None)
+    rows = store.load(tmp_path / "run", "training")
+    assert rows["iteration"].tolist() == [0, 1]
+    assert (rows["method"] == method).all() and (rows["terrain"] == cfg.terrain).all()
+    assert rows["env_steps"].tolist() == [32, 64]
+    assert rows["design_mean"].map(len).eq(dim).all() and rows["design_std"].map(len).eq(dim).all()
+    assert rows["episodes"].sum() > 0 and np.isfinite(rows["return_mean"].dropna()).all()
+    ckpt = checkpoint.read(result["checkpoint"])
+    assert ckpt["iter"] == 1 and ckpt["coevo"]["env_steps"] == 64
+    assert (ckpt["coevo"]["design"] is None) == (dim == 0)
+    assert len(result["design"]["z"]) == dim and len(result["design"]["groups"]) in (40, 80)
+    assert json.loads((tmp_path / "run" / "learned_design.json").read_text())["dim"] == dim
+
+
+def test_checkpoint_holds_everything_to_continue(sde_run):
+    run, _ = sde_run
+    ckpt = checkpoint.read(run)
+    assert ckpt["path"].endswith("model_2.pt")
+    assert {"actor_state_dict", "critic_state_dict", "optimizer_state_dict", "iter"} <= set(ckpt)
+    assert any("obs_normalizer" in k for k in ckpt["actor_state_dict"])
+    state = ckpt["coevo"]
+    assert {"policy", "optimizer", "iteration", "baseline", "buffer"} <= set(state["design"])
+    assert state["design"]["iteration"] == 3 and len(state["design"]["buffer"]["log_prob"]) > 0
+    assert isinstance(state["rng"]["torch"], torch.Tensor) and len(state["rng"]["terrain"]) == 4
+    meta = state["meta"]
+    assert meta["basis_sha256"] == checkpoint.file_sha256(meta["config"]["design"]["basis"])
+    assert meta["design_space"]["dim"] == 15 and meta["obs_layout"].startswith("policy[qpos_without_xy:33,")
+
+
+def test_interrupted_run_resumed_matches_an_uninterrupted_one(small_basis_file, tmp_path):
+    whole = tmp_path / "whole"
+    train(tiny("default", small_basis_file, "train.iterations=6"), whole, stream=None)
+    cut = tmp_path / "cut"
+    train(tiny("default", small_basis_file, "train.iterations=4"), cut, stream=None)
+    # The process "died" after iteration 3's row was written but before its checkpoint: only model_2 remains.
+    (cut / "model_3.pt").unlink()
+    assert store.load(cut, "training")["iteration"].tolist() == [0, 1, 2, 3]
+    saved = checkpoint.read(cut)
+    assert saved["iter"] == 2
+    assert main(["train", "--resume", str(cut), "--set", "train.iterations=6"]) == 0
+    a, b = store.load(whole, "training"), store.load(cut, "training")
+    assert b["iteration"].tolist() == a["iteration"].tolist() == [0, 1, 2, 3, 4, 5]  # nothing written twice
+    assert list(a.columns) == list(b.columns)
+    assert b["env_steps"].tolist() == a["env_steps"].tolist()
+    assert (b["config_hash"] == a["config_hash"][0]).all()
+    assert b["wall_s"].is_monotonic_increasing
+    final = checkpoint.read(cut)
+    assert final["iter"] == 5 and final["coevo"]["design"]["iteration"] == 6
+
+
+def test_resume_keeps_the_runs_config(sde_run):
+    run, _ = sde_run
+    with pytest.raises(ConfigError, match="train.ppo.epochs"):
+        resume_config(run, ["train.ppo.epochs=3"])
+    assert resume_config(run, ["train.iterations=9"]).train.iterations == 9
+
+
+def test_a_second_train_into_a_run_folder_is_refused(sde_run, small_basis_file):
+    run, _ = sde_run
+    with pytest.raises(ConfigError, match="--resume"):
+        train(tiny("default", small_basis_file), run, stream=None)
+
+
+def test_design_samples_decode_in_box_and_reach_only_the_envs_that_reset(small_basis_file, muscle_names):
+    from coevo.morphology.spaces import make_space
+
+    space = make_space(tiny("default", small_basis_file).design, muscle_names)
+    learner = DesignLearner(space, 403, 3, DesignPolicyConfig(init_std=3.0))  # wide: many samples hit the bounds
+    given = {}
+
+    class Recording:
+        def next_designs(self, ids, s0):
+            triads = learner.next_designs(ids, s0)
+            for i, t in zip(ids, triads, strict=True):
+                given[int(i)] = t
+            return triads
+
+        def episodes_ended(self, *args):
+            learner.episodes_ended(*args)
+
+    env = MyoLegVecEnv("walk", SimConfig(num_envs=3))
+    env.set_design_source(Recording())
+    assert sorted(given) == [0, 1, 2]
+    np.testing.assert_array_equal(env.designs, np.stack([given[i] for i in range(3)]))
+    partial = 0
+    g = torch.Generator().manual_seed(0)
+    for _ in range(150):
+        before = env.designs
+        given.clear()
+        _, _, dones, _ = env.step(torch.rand(3, 80, generator=g))  # random excitation: bodies fall at their own times
+        reset = set(np.flatnonzero(dones.numpy()).tolist())
+        assert set(given) == reset
+        after = env.designs
+        for i in range(3):
+            np.testing.assert_array_equal(after[i], given[i] if i in reset else before[i])
+        assert np.all(after >= LOWER) and np.all(after <= UPPER)
+        partial += 0 < len(reset) < 3
+    assert partial >= 2  # steps where some envs reset and the others kept their bodies
+    z = learner._z
+    assert np.all(z >= space.lower - 1e-6) and np.all(z <= space.upper + 1e-6)
+    assert learner.stats["clip_l1"] > 0  # wide samples were clipped into the box, and counted
+    env.close()
+
+
+def test_env_with_a_design_source_equals_one_given_the_same_bodies():
+    rng = np.random.default_rng(0)
+    triads = rng.uniform(LOWER, UPPER, (2, 80, 3))
+
+    class Fixed:
+        def next_designs(self, ids, s0):
+            assert s0.shape == (len(ids), 403)
+            return triads[ids]
+
+        def episodes_ended(self, *args):
+            pass
+
+    a = MyoLegVecEnv("rough", SimConfig(num_envs=2, seed=3), designs=triads)
+    a.reset()
+    b = MyoLegVecEnv("rough", SimConfig(num_envs=2, seed=3))
+    b.set_design_source(Fixed())
+    g = torch.Generator().manual_seed(0)
+    for _ in range(80):
+        act = torch.rand(2, 80, generator=g)
+        (oa, ra, da, _), (ob, rb, db, _) = a.step(act), b.step(act)
+        assert torch.equal(oa["policy"], ob["policy"]) and torch.equal(ra, rb) and torch.equal(da, db)
+
+
+def test_design_update_moves_the_mean_towards_higher_return(small_basis_file, muscle_names):
+    # A return known in closed form, handed through the learner's own interface: the best design is z*.
+    from coevo.morphology.spaces import make_space
+
+    torch.manual_seed(0)
+    space = make_space(tiny("default", small_basis_file).design, muscle_names)
+    learner = DesignLearner(space, 403, 32, DesignPolicyConfig(learning_rate=3e-2, min_episodes=8))
+    target = np.linspace(-0.4, 0.4, space.dim)
+    ids = np.arange(32)
+    s0 = np.zeros((32, 403), dtype=np.float32)
+    start = np.linalg.norm(learner.policy.mode().numpy() - target)
+    for _ in range(60):
+        learner.next_designs(ids, s0)
+        returns = -np.sum((learner._z - target) ** 2, axis=1)
+        learner.episodes_ended(ids, returns, np.full(32, 10), np.zeros(32, bool))
+        learner.update()
+    end = np.linalg.norm(learner.policy.mode().numpy() - target)
+    assert end < 0.3 * start, (start, end)
+
+
+def test_diverged_episodes_never_reach_the_design_update(small_basis_file, muscle_names):
+    from coevo.morphology.spaces import make_space
+
+    space = make_space(tiny("default", small_basis_file).design, muscle_names)
+    learner = DesignLearner(space, 403, 4, DesignPolicyConfig())
+    learner.next_designs(np.arange(4), np.zeros((4, 403), dtype=np.float32))
+    learner.episodes_ended(np.arange(4), np.array([1.0, 2.0, 3.0, 4.0]), np.full(4, 5), np.array([0, 1, 0, 1], bool))
+    assert len(learner.buffer) == 2 and learner.stats["diverged"] == 2
+
+
+def test_eval_and_in_myosuite_agree(sde_run):
+    run, _ = sde_run
+    ctl = load_controller(run)
+    triads = ctl.space.decode(ctl.default_z()).triads
+    for terrain in ("walk", "rough"):
+        ours = evaluate(ctl, triads, terrain, episodes=2, seed=3)
+        ref = evaluate_in_myosuite(ctl, triads, terrain, episodes=2, seed=3)
+        assert [e["length"] for e in ours["per_episode"]] == [e["length"] for e in ref["per_episode"]]
+        for a, b in zip(ours["per_episode"], ref["per_episode"], strict=True):
+            assert a["return"] == pytest.approx(b["return"], rel=1e-6, abs=1e-6)
+
+
+def test_eval_cli(sde_run, capsys):
+    run, _ = sde_run
+    assert main(["eval", str(run), "--episodes", "2", "--json", "--terrain", "hilly"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["episodes"] == 2 and out["terrain"] == "hilly" and out["design"] == "design policy mean"
+    assert math.isfinite(out["return_mean"]) and out["iteration"] == 2
+    assert main(["eval", str(run), "--episodes", "1", "--json", "--z", ",".join(["0"] * 15)]) == 0
+    assert json.loads(capsys.readouterr().out)["design"] == "--z"
+
+
+def test_train_cli_progress_and_json(small_basis_file, tmp_path, capsys):
+    args = ["train", "--out", str(tmp_path / "r"), "--json", "--set", f"design.basis={small_basis_file}"]
+    assert main(args + [f"--set={s}" for s in TINY]) == 0
+    captured = capsys.readouterr()
+    result = json.loads(captured.out)
+    assert result["iterations"] == 2 and result["env_steps"] == 64 and len(result["design"]["z"]) == 15
+    lines = [x for x in captured.err.splitlines() if x.startswith("[sde walk] it ")]
+    assert [x.split()[3] for x in lines] == ["1/2", "2/2"]
+    assert all("design |z|" in x and "ETA" in x and "/s" in x for x in lines)
+    assert list(tmp_path.joinpath("r").glob("events.out.tfevents.*"))  # rsl-rl's TensorBoard logger
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--set", "train.ppo.epochs=0"], "train.ppo.epochs"),
+        (["--set", "train.bogus=1"], "train.bogus"),
+        (["--set", "train.network.activation=sigmoid"], "train.network.activation"),
+        (["--set", "train.experiment=a/b"], "train.experiment"),
+        (["--set", "design.basis=/nonexistent/basis.npz"], "basis"),
+    ],
+)
+def test_bad_train_config_is_a_clear_error(args, message, tmp_path, capsys):
+    assert main(["train", "--out", str(tmp_path / "r"), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "r").exists()  # refused before any work
+
+
+def test_corrupted_and_foreign_checkpoints_are_clear_errors(sde_run, tmp_path, capsys):
+    run, _ = sde_run
+    good = checkpoint.checkpoints(run)[-1].read_bytes()
+    truncated = tmp_path / "model_1.pt"
+    truncated.write_bytes(good[: len(good) // 2])
+    assert main(["eval", str(truncated)]) == 2
+    assert "truncated or corrupted" in capsys.readouterr().err
+    foreign = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    with pytest.raises(CheckpointError, match="not a coevo training checkpoint"):
+        checkpoint.read(foreign)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        checkpoint.read(tmp_path / "empty")
+
+
+def test_checkpoint_made_with_another_basis_is_refused(small_basis_file, tmp_path, capsys):
+    basis = tmp_path / "basis.npz"
+    basis.write_bytes(small_basis_file.read_bytes())
+    run = tmp_path / "run"
+    train(tiny("default", basis), run, stream=None)
+    other = compute_basis(load_model(), BasisConfig(samples=600, seed=9), "x", progress=False)
+    other.save(basis)  # the file the run points at now holds another basis
+    assert main(["eval", str(run)]) == 2
+    assert "another basis" in capsys.readouterr().err
+    with pytest.raises(CheckpointError, match="another basis"):
+        train(resume_config(run), run, resume=True, stream=None)
+
+
+def test_checkpoint_of_another_design_space_is_refused(sde_run):
+    run, _ = sde_run
+    meta = checkpoint.read(run)["coevo"]["meta"]
+    other = {**meta, "design_space": {**meta["design_space"], "dim": 240, "space": "direct"}}
+    with pytest.raises(CheckpointError, match="another design space"):
+        checkpoint.check_compatible(meta, other)
+    with pytest.raises(CheckpointError, match="another observation layout"):
+        checkpoint.check_compatible(meta, {**meta, "obs_layout": "policy[qpos:35] design[240]"})
+
+
+def test_training_table_reads_with_plain_pandas_and_pyarrow(sde_run):
+    run, _ = sde_run
+    ours = store.load(run, "training")
+    plain = pd.read_parquet(run / "training")
+    assert plain["iteration"].tolist() == ours["iteration"].tolist() == [0, 1, 2]
+    assert ds.dataset(run / "training").to_table().num_rows == 3
+    assert set(ours.columns) == set(store.TABLES["training"][1].names)
