@@ -222,12 +222,17 @@ def _first_comment(path: Path) -> str:
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
-    """Benchmarks (see ``coevo bench sim``)."""
-    from coevo.sim.bench import run_sim_bench
+    """Benchmarks: ``coevo bench sim`` (the simulation) and ``coevo bench train`` (the training loop)."""
+    if args.what == "train":
+        from coevo.rl.bench import run_train_bench
 
-    figures, text = run_sim_bench(
-        envs=args.envs, threads=args.threads, seconds=args.seconds, task=args.task, rounds=args.rounds
-    )
+        figures, text = run_train_bench(_config(args), args.iterations, args.rounds or 2, args.naive_envs)
+    else:
+        from coevo.sim.bench import run_sim_bench
+
+        figures, text = run_sim_bench(
+            envs=args.envs, threads=args.threads, seconds=args.seconds, task=args.task, rounds=args.rounds or 3
+        )
     _emit(args, figures, text)
 
 
@@ -348,14 +353,18 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--list", action="store_true", help="list the shipped configs")
 
-    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim`")
-    p.add_argument("what", choices=["sim"], help="what to benchmark")
-    p.add_argument("--envs", type=int, nargs="+", default=[1, 16, 64], help="batch sizes N")
-    p.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
-    p.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
-    p.add_argument("--rounds", type=int, default=3, help="rounds over all rows; each row keeps its best")
-    p.add_argument("--task", default="walk", help="terrain of the VecEnv")
-    _common(p, config=False)
+    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim`, `coevo bench train`")
+    p.add_argument("what", choices=["sim", "train"], help="what to benchmark")
+    p.add_argument("--rounds", type=int, help="rounds over all rows; each row keeps its best (sim: 3, train: 2)")
+    g = p.add_argument_group("sim")
+    g.add_argument("--envs", type=int, nargs="+", default=[1, 16, 64], help="batch sizes N")
+    g.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
+    g.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
+    g.add_argument("--task", default="walk", help="terrain of the VecEnv")
+    g = p.add_argument_group("train (the config's sim, task and train sections: --config, --set)")
+    g.add_argument("--iterations", type=int, default=4, help="measured iterations per round (after one warm-up)")
+    g.add_argument("--naive-envs", type=int, default=16, help="MyoSuite envs of the naive loop")
+    _common(p)
     return parser
 
 

@@ -71,8 +71,9 @@ def resolve_config(name_or_path: str | Path | None) -> Path:
     if path.is_file():
         return path
     shipped = shipped_configs()
-    if str(name_or_path) in shipped:
-        return shipped[str(name_or_path)]
+    name = "default" if str(name_or_path) == "sde" else str(name_or_path)  # the paper's name for the default
+    if name in shipped:
+        return shipped[name]
     raise ConfigError(f"config file not found: {name_or_path} (shipped configs: {', '.join(shipped)})")
 
 

@@ -332,3 +332,26 @@ def test_training_table_reads_with_plain_pandas_and_pyarrow(sde_run):
     assert plain["iteration"].tolist() == ours["iteration"].tolist() == [0, 1, 2]
     assert ds.dataset(run / "training").to_table().num_rows == 3
     assert set(ours.columns) == set(store.TABLES["training"][1].names)
+
+
+def test_bench_train_json(small_basis_file, capsys):
+    sets = [f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}"]]
+    assert main(["bench", "train", "--iterations", "1", "--rounds", "1", "--naive-envs", "2", "--json", *sets]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    rows = figures["rows"]
+    assert set(rows) == {"VecEnv alone", "coevo train", "naive"}
+    for row in rows.values():
+        assert row["env_steps_per_s"] > 0
+        assert row["step_s"] + row["inference_s"] + row["learn_s"] <= row["total_s"] * 1.01
+    assert rows["coevo train"]["learn_s"] > 0 and rows["naive"]["learn_s"] > 0 and rows["VecEnv alone"]["learn_s"] == 0
+    ratios = figures["ratios"]
+    assert ratios["train_over_vecenv"] == pytest.approx(
+        rows["coevo train"]["env_steps_per_s"] / rows["VecEnv alone"]["env_steps_per_s"]
+    )
+
+
+def test_learning_curves_plot(sde_run, tmp_path):
+    from coevo.results.figures import learning_curves
+
+    path = learning_curves(store.load(sde_run[0], "training"), tmp_path / "curves.png")
+    assert path.read_bytes()[:4] == b"\x89PNG" and path.stat().st_size > 10_000

@@ -1,4 +1,4 @@
-# The full SDE setting: every key with its default. Other configs only state what they change.
+# SDE, the default (also `--config sde`): every key with its default. Other configs only state what they change.
 # Override any key on the command line: coevo basis --set basis.samples=5000
 terrain: walk          # walk | rough | hilly | stair
 

@@ -1,4 +1,4 @@
-"""Figures people look at: the scree plot of the spectral basis and the κ passive force-length curves."""
+"""Figures people look at: the basis's scree plot, the κ passive force-length curves, training curves."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
 from coevo.morphology.spectral import SpectralBasis  # noqa: E402
 from coevo.morphology.triad import MuscleParams, native_force  # noqa: E402
@@ -77,6 +78,30 @@ def passive_plot(curves: dict[str, dict[float, tuple[np.ndarray, np.ndarray]]], 
     axes[0][0].set_ylabel("passive force (N)")
     axes[0][0].legend()
     fig.suptitle("Passive force-length under κ: FP_κ(L) = FP(1 + κ (L − 1)), MuJoCo native curve")
+    return _save(fig, path)
+
+
+def learning_curves(training: pd.DataFrame, path: str | Path, window: int = 20) -> Path:
+    """Mean return and episode length against env steps, one line per (method, seed) of a ``training`` table.
+
+    Each iteration's value is the mean over the episodes that ended in it; lines are a rolling mean over
+    ``window`` iterations (the raw values are the faint lines behind).
+    """
+    if training.empty:
+        raise ValueError("learning_curves: the training table is empty")
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for (method, seed), run in training.sort_values("env_steps").groupby(["method", "seed"], sort=True):
+        for ax, col in zip(axes, ("return_mean", "length_mean"), strict=True):
+            x = run["env_steps"] / 1e6
+            line = ax.plot(x, run[col].rolling(window, min_periods=1).mean(), label=f"{method} (seed {seed})")[0]
+            ax.plot(x, run[col], color=line.get_color(), alpha=0.15, lw=0.8)
+    terrains = ", ".join(sorted(training["terrain"].unique()))
+    for ax, label in zip(axes, ("mean episode return", "mean episode length (steps)"), strict=True):
+        ax.set_xlabel("env steps (millions)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.suptitle(f"coevo train on {terrains}: rolling mean over {window} iterations")
     return _save(fig, path)
 
 
