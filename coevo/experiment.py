@@ -6,18 +6,98 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 from coevo.config import ConfigError, load_config, option, section
 from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
-from coevo.rl.config import TrainConfig
 from coevo.sim.batch import SimConfig
 from coevo.sim.task import TaskConfig
 from coevo.sim.terrain import TERRAINS
 
 if TYPE_CHECKING:  # the VecEnv pulls in torch and rsl-rl: only make_env needs it
     from coevo.sim.vecenv import MyoLegVecEnv
+
+
+# -- the train section (coevo train): plain data here, so the RL layer above reads it and nothing points up --
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """The control policy π_φ(a | s, Θ) and its critic: rsl-rl MLPs over the ``policy`` and ``design`` groups."""
+
+    actor_hidden: tuple[int, ...] = option((256, 256), "actor hidden layer sizes", ge=1)
+    critic_hidden: tuple[int, ...] = option((256, 256), "critic hidden layer sizes", ge=1)
+    activation: str = option("elu", "hidden activation", choices=("elu", "relu", "tanh", "selu", "lrelu"))
+    init_noise_std: float = option(0.5, "initial std of the Gaussian excitation noise", gt=0)
+    obs_normalization: bool = option(True, "running mean/std normalisation of the observations (actor and critic)")
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """rsl-rl PPO for the control actions (GAE, clipped surrogate), unchanged."""
+
+    learning_rate: float = option(1e-3, "Adam learning rate (start value for the adaptive schedule)", gt=0)
+    schedule: Literal["adaptive", "fixed"] = option("adaptive", "adaptive (KL-driven) or fixed learning rate")
+    desired_kl: float = option(0.01, "target KL of the adaptive schedule", gt=0)
+    epochs: int = option(5, "learning epochs per iteration", ge=1)
+    mini_batches: int = option(4, "mini-batches per epoch", ge=1)
+    clip: float = option(0.2, "surrogate clip range", gt=0)
+    gamma: float = option(0.99, "discount factor", gt=0, le=1)
+    lam: float = option(0.95, "GAE lambda", ge=0, le=1)
+    entropy_coef: float = option(0.005, "entropy bonus", ge=0)
+    value_loss_coef: float = option(1.0, "value loss weight", ge=0)
+    max_grad_norm: float = option(1.0, "gradient norm clip", gt=0)
+
+
+@dataclass(frozen=True)
+class DesignPolicyConfig:
+    """The design policy π_θ(z | s0): a Gaussian over the latent, one decision per episode (see README)."""
+
+    hidden: tuple[int, ...] = option((64, 64), "hidden layer sizes of the mean MLP", ge=1)
+    init_std: float = option(0.3, "initial std of every latent coordinate", gt=0)
+    min_std: float = option(0.02, "floor of the std (keeps exploring)", gt=0)
+    learning_rate: float = option(3e-4, "Adam learning rate", gt=0)
+    epochs: int = option(4, "gradient steps per iteration over the episode buffer", ge=1)
+    clip: float = option(0.2, "PPO clip range of the design ratio", gt=0)
+    entropy_coef: float = option(0.0, "entropy bonus", ge=0)
+    buffer: int = option(256, "finished episodes kept for the update (newest first)", ge=1)
+    max_age: int = option(20, "episodes older than this many iterations are dropped", ge=1)
+    min_episodes: int = option(16, "no design update until the buffer holds this many episodes", ge=1)
+    baseline_decay: float = option(
+        0.95, "running-mean baseline: weight of the old mean per finished episode", ge=0, lt=1
+    )
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How ``coevo train`` runs: budget, rollout, checkpoints, seed, networks, PPO and the design policy."""
+
+    iterations: int = option(500, "PPO iterations (ignored when env_steps is set)", ge=1)
+    env_steps: int | None = option(
+        None, "budget in env steps; sets iterations = ceil(env_steps / (envs * steps))", ge=1
+    )
+    steps_per_env: int = option(48, "control steps each env collects per iteration", ge=1)
+    checkpoint_every: int = option(50, "iterations between checkpoints (one is also written at the end)", ge=1)
+    keep_checkpoints: int = option(3, "newest checkpoints kept in the run folder", ge=1)
+    seed: int = option(0, "torch seed (policy noise, design samples, mini-batches)", ge=0)
+    learn_threads: int | None = option(None, "torch threads in the update (default: sim.threads)", ge=1)
+    experiment: str | None = option(None, "results/<experiment>/<run>/ (default: the method name)")
+    network: NetworkConfig = section(NetworkConfig)
+    ppo: PPOConfig = section(PPOConfig)
+    design_policy: DesignPolicyConfig = section(DesignPolicyConfig)
+
+    def validate(self, prefix: str = "") -> None:
+        """Cross-field checks."""
+        if self.experiment is not None and (not self.experiment or "/" in self.experiment):
+            raise ConfigError(f"config key '{prefix}.experiment': a folder name without '/', got {self.experiment!r}")
+
+    def total_iterations(self, num_envs: int) -> int:
+        """Iterations the budget allows: ``iterations``, or ``env_steps`` worth of rollouts."""
+        if self.env_steps is None:
+            return self.iterations
+        per = num_envs * self.steps_per_env
+        return max(1, -(-self.env_steps // per))
 
 
 @dataclass(frozen=True)

@@ -11,13 +11,12 @@ import torch
 
 from coevo.cli import main
 from coevo.config import ConfigError
-from coevo.experiment import load, method_name
+from coevo.experiment import DesignPolicyConfig, load, method_name
 from coevo.morphology.spectral import BasisConfig, compute_basis
 from coevo.morphology.triad import LOWER, UPPER
 from coevo.results import store
 from coevo.rl import checkpoint
 from coevo.rl.checkpoint import CheckpointError
-from coevo.rl.config import DesignPolicyConfig
 from coevo.rl.design import DesignLearner
 from coevo.rl.evaluate import evaluate, evaluate_in_myosuite, load_controller
 from coevo.rl.train import resume_config, train

@@ -15,8 +15,8 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from coevo.config import from_dict
+from coevo.experiment import DesignPolicyConfig
 from coevo.morphology.spaces import DesignConfig, DesignSpace, make_space
-from coevo.rl.config import DesignPolicyConfig
 from coevo.rl.design import DesignLearner
 
 

@@ -30,8 +30,8 @@ import torch
 from rsl_rl.modules import MLP, EmpiricalNormalization
 from torch import nn
 
+from coevo.experiment import DesignPolicyConfig
 from coevo.morphology.spaces import DesignSpace
-from coevo.rl.config import DesignPolicyConfig
 
 
 class DesignPolicy(nn.Module):
