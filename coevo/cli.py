@@ -1,4 +1,4 @@
-"""The ``coevo`` command line: ``coevo basis | design | rollout | train | eval | passive | config | bench``.
+"""The ``coevo`` command line: ``coevo basis | design | rollout | train | eval | sweep | passive | config | bench``.
 
 Every verb that computes figures takes ``--json`` (one JSON object on stdout) and exits with status 2 and a
 one-line error on bad input, before any work starts where the input can be checked up front.
@@ -296,6 +296,32 @@ def cmd_eval(args: argparse.Namespace) -> None:
     _emit(args, result, "\n".join(lines))
 
 
+def cmd_sweep(args: argparse.Namespace) -> None:
+    """CMA-ES over the design space on Ray: progress on stderr, the summary and best design on stdout."""
+    from coevo.rl.train import resume_config
+    from coevo.search.driver import default_run_dir, sweep
+
+    if args.resume:
+        if args.config or args.out:
+            raise ConfigError("--resume DIR continues that sweep with its own config: drop --config and --out")
+        cfg, run_dir = resume_config(args.resume, args.set or ()), Path(args.resume)
+    else:
+        cfg = _config(args)
+        run_dir = Path(args.out) if args.out else default_run_dir(cfg)
+    address = None if args.local else args.address
+    result = sweep(cfg, run_dir, resume=bool(args.resume), stream=sys.stderr, address=address)
+    best = result["best"] or {}
+    lines = [
+        f"sweep {result['method']} on {result['terrain']}: {result['generations']} generations, "
+        f"{result['env_steps']:,} env steps, {result['wall_s']:.0f} s"
+        + (" (interrupted)" if result["interrupted"] else ""),
+        f"run folder: {result['run_dir']}  (controller: {result['controller']})",
+    ]
+    if best:
+        lines.append(f"best design: fitness {best['fitness']:.2f} (generation {best['generation']}), best_design.json")
+    _emit(args, result, "\n".join(lines))
+
+
 def _common(p: argparse.ArgumentParser, config: bool = True) -> None:
     if config:
         p.add_argument("--config", help="YAML config file, or a shipped config's name (default: default)")
@@ -333,6 +359,13 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--out", help="run folder (default: results/<experiment>/<terrain>-seed<seed>-<time>)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its newest checkpoint")
+
+    p = add("sweep", cmd_sweep, "CMA-ES over the design latent on Ray, workers fine-tuning a shared controller")
+    _common(p)
+    p.add_argument("--out", help="sweep folder (default: results/sweep-<method>/<terrain>-seed<seed>-<time>)")
+    p.add_argument("--resume", metavar="DIR", help="continue the sweep in DIR after its last complete generation")
+    p.add_argument("--local", action="store_true", help="start Ray on this machine (loopback), ignoring RAY_ADDRESS")
+    p.add_argument("--address", help="Ray cluster to join (default: RAY_ADDRESS, else a local Ray)")
 
     p = add("eval", cmd_eval, "deterministic evaluation of a trained controller on a body")
     p.add_argument("checkpoint", help="a checkpoint file, or a run folder (its newest checkpoint)")

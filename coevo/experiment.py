@@ -101,6 +101,39 @@ class TrainConfig:
 
 
 @dataclass(frozen=True)
+class SweepConfig:
+    """``coevo sweep``: CMA-ES over the design space's latent, candidates fine-tuning a shared controller."""
+
+    generations: int = option(10, "CMA-ES generations (ignored when env_steps is set)", ge=1)
+    env_steps: int | None = option(None, "budget in env steps over all candidates; sets generations", ge=1)
+    population: int = option(8, "candidates per generation", ge=2)
+    sigma0: float = option(0.3, "initial CMA-ES step size in latent units (as train.design_policy.init_std)", gt=0)
+    seed: int = option(0, "CMA-ES seed; evaluation seeds are derived per generation", ge=0)
+    start: str | None = option(None, "initial mean: a design JSON with 'z' or a train run/checkpoint (null: z = 0)")
+    controller: str | None = option(None, "shared controller: a coevo train checkpoint or run folder")
+    pretrain_iterations: int = option(
+        100, "without a controller: coevo train iterations of this config first (0: random weights)", ge=0
+    )
+    finetune_iterations: int = option(5, "PPO iterations each candidate fine-tunes the shared controller", ge=0)
+    finetune_lr: float = option(3e-4, "fixed learning rate of the fine-tuning (candidates stay comparable)", gt=0)
+    eval_episodes: int = option(4, "deterministic evaluation episodes per candidate (seeds fixed per generation)", ge=1)
+    update: Literal["frozen", "best", "mean", "weighted"] = option(
+        "best", "how the shared controller follows the fine-tuned ones after each generation"
+    )
+    workers: int = option(2, "Ray actors living for the whole sweep", ge=1)
+    worker_cpus: int = option(1, "CPUs each worker takes (its sim threads and torch threads)", ge=1)
+    worker_envs: int = option(16, "envs of each worker's VecEnv during fine-tuning", ge=1)
+    attempts: int = option(2, "tries per candidate when its worker dies, before it is recorded failed", ge=1)
+    experiment: str | None = option(None, "results/<experiment>/<run>/ (default: sweep-<method>)")
+
+    def total_generations(self, per_candidate_steps: int) -> int:
+        """Generations the budget allows: ``generations``, or ``env_steps`` worth of candidates."""
+        if self.env_steps is None:
+            return self.generations
+        return max(1, -(-self.env_steps // (per_candidate_steps * self.population)))
+
+
+@dataclass(frozen=True)
 class ExperimentConfig:
     """Everything a coevo run reads. Each section is documented where its dataclass is declared."""
 
@@ -110,6 +143,7 @@ class ExperimentConfig:
     sim: SimConfig = section(SimConfig)
     task: TaskConfig = section(TaskConfig)
     train: TrainConfig = section(TrainConfig)
+    sweep: SweepConfig = section(SweepConfig)
 
 
 def method_name(cfg: ExperimentConfig) -> str:

@@ -11,6 +11,8 @@ tempfile.tempdir = str(_SCRATCH)
 os.environ["HF_HUB_OFFLINE"] = "1"
 os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
 os.environ.setdefault("MUJOCO_GL", "disable")
+# Every Ray port on 127.0.0.1 (Ray reads this when imported): tests send traffic to no other address.
+os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
 
 import pytest  # noqa: E402
 

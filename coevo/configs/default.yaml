@@ -81,3 +81,22 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     max_age: 20        # iterations before an episode is dropped
     min_episodes: 16
     baseline_decay: 0.95
+
+sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fine-tune a shared controller
+  generations: 10      # unless env_steps is set
+  env_steps: null      # budget over all candidates (fine-tuning and evaluation)
+  population: 8
+  sigma0: 0.3          # latent units, the same scale as train.design_policy.init_std
+  seed: 0
+  start: null          # initial mean: design JSON with z, or a train run/checkpoint (its design policy mean)
+  controller: null     # shared controller: a coevo train checkpoint or run folder
+  pretrain_iterations: 100  # without a controller: train this config first for this many iterations (0: random)
+  finetune_iterations: 5
+  finetune_lr: 0.0003  # fixed schedule, so candidates of a generation are comparable
+  eval_episodes: 4
+  update: best         # frozen | best | mean | weighted
+  workers: 2
+  worker_cpus: 1
+  worker_envs: 16
+  attempts: 2
+  experiment: null     # results/<experiment>/<run>/ (null: sweep-<method>)

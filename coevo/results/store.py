@@ -69,6 +69,66 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ]
         ),
     ),
+    "candidates": (
+        1,
+        pa.schema(
+            [
+                ("experiment", pa.string()),
+                ("run_id", pa.string()),
+                ("method", pa.string()),
+                ("space", pa.string()),
+                ("terrain", pa.string()),
+                ("seed", pa.int64()),
+                ("generation", pa.int64()),
+                ("candidate", pa.int64()),
+                ("attempt", pa.int64()),
+                ("status", pa.string()),
+                ("error", pa.string()),
+                ("z", pa.list_(pa.float64())),
+                ("sigma", pa.list_(pa.float64())),
+                ("nu", pa.list_(pa.float64())),
+                ("kappa", pa.list_(pa.float64())),
+                ("clip_l1", pa.float64()),
+                ("fitness", pa.float64()),
+                ("return_before", pa.float64()),
+                ("return_std", pa.float64()),
+                ("length_mean", pa.float64()),
+                ("fell_fraction", pa.float64()),
+                ("diverged", pa.int64()),
+                ("env_steps", pa.int64()),
+                ("wall_s", pa.float64()),
+                ("node", pa.string()),
+                ("worker", pa.int64()),
+                ("code_version", pa.string()),
+                ("config_hash", pa.string()),
+            ]
+        ),
+    ),
+    "generations": (
+        1,
+        pa.schema(
+            [
+                ("experiment", pa.string()),
+                ("run_id", pa.string()),
+                ("method", pa.string()),
+                ("terrain", pa.string()),
+                ("seed", pa.int64()),
+                ("generation", pa.int64()),
+                ("best_fitness", pa.float64()),
+                ("mean_fitness", pa.float64()),
+                ("median_fitness", pa.float64()),
+                ("sigma", pa.float64()),
+                ("mean_z", pa.list_(pa.float64())),
+                ("evaluations", pa.int64()),
+                ("failures", pa.int64()),
+                ("env_steps", pa.int64()),
+                ("wall_s", pa.float64()),
+                ("update_rule", pa.string()),
+                ("code_version", pa.string()),
+                ("config_hash", pa.string()),
+            ]
+        ),
+    ),
 }
 
 REWARD_TERMS = _TERMS
@@ -138,6 +198,24 @@ class TableWriter:
         _write_atomic(self.folder / f"part-{self._part:05d}.parquet", self._rows, self.schema, self.table, self.version)
 
 
+def write_part(run_dir: str | Path, table: str, name: str, rows: list[Mapping[str, Any]]) -> Path:
+    """Write ``rows`` as ``<run>/<table>/<name>.parquet`` atomically, replacing a file of that name.
+
+    A fixed name per unit of work (``gen-00003`` for a sweep generation) makes a retried or resumed unit replace its
+    rows instead of duplicating them.
+    """
+    version, schema = _schema(table)
+    names = set(schema.names)
+    for row in rows:
+        if set(row) != names:
+            raise ValueError(f"{table} row: missing {sorted(names - set(row))}, unexpected {sorted(set(row) - names)}")
+    folder = Path(run_dir) / table
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.parquet"
+    _write_atomic(path, [dict(r) for r in rows], schema, table, version)
+    return path
+
+
 def _write_atomic(path: Path, rows: list[dict[str, Any]], schema: pa.Schema, table: str, version: int) -> None:
     meta = {_META_TABLE: table.encode(), _META_VERSION: str(version).encode()}
     arrow = pa.Table.from_pylist(rows, schema=schema.with_metadata(meta))
@@ -174,10 +252,8 @@ def load(path: str | Path, table: str) -> pd.DataFrame:
     if not root.exists():
         raise StoreError(f"{root}: no such folder")
     files = sorted(
-        p
-        for p in root.rglob(f"{table}/part-*.parquet")
-        if not any(s.startswith(".") for s in p.relative_to(root).parts)
+        p for p in root.rglob(f"{table}/*.parquet") if not any(s.startswith(".") for s in p.relative_to(root).parts)
     )
     if not files:
-        raise StoreError(f"{root}: no {table!r} table found (expected <run>/{table}/part-*.parquet)")
+        raise StoreError(f"{root}: no {table!r} table found (expected <run>/{table}/*.parquet)")
     return pa.concat_tables([_read_file(f, table) for f in files]).to_pandas()

@@ -53,22 +53,33 @@ class Controller:
         return self.design_policy.mode().numpy().astype(float)
 
 
+def build_models(cfg: ExperimentConfig) -> tuple[MLPModel, MLPModel]:
+    """A fresh actor and critic of the config's networks over MyoLeg's ``policy`` and ``design`` groups."""
+    from coevo.rl.train import runner_config
+    from coevo.sim.task import WalkTask
+
+    model = load_model()
+    policy_dim = WalkTask(model, TaskConfig(), "walk").obs_dim
+    obs = TensorDict({"policy": torch.zeros(1, policy_dim), "design": torch.zeros(1, model.nu * 3)}, batch_size=[1])
+    rcfg = runner_config(cfg, {})
+    groups = {"actor": ["policy", "design"], "critic": ["policy", "design"]}
+    models = []
+    for name, out in (("actor", model.nu), ("critic", 1)):
+        kwargs = {k: v for k, v in rcfg[name].items() if k != "class_name"}
+        models.append(MLPModel(obs, groups, name, out, **kwargs))
+    return models[0], models[1]
+
+
 def load_controller(path: str | Path) -> Controller:
     """The controller and design policy of a checkpoint (file, or run folder: its newest), checked and safe."""
-    from coevo.rl.train import design_space, run_meta, runner_config
+    from coevo.rl.train import design_space, run_meta
 
     data = checkpoint.read(path)
     meta = data["coevo"]["meta"]
     cfg = from_dict(ExperimentConfig, meta["config"])
     space = design_space(cfg)  # a spectral space re-reads design.basis: it must be the basis trained with
     checkpoint.check_compatible(meta, run_meta(cfg, space), data["path"])
-    model = load_model()
-    obs = TensorDict(
-        {"policy": torch.zeros(1, int(meta["policy_dim"])), "design": torch.zeros(1, model.nu * 3)}, batch_size=[1]
-    )
-    actor_cfg = dict(runner_config(cfg, meta)["actor"])
-    actor_cfg.pop("class_name")
-    actor = MLPModel(obs, {"actor": ["policy", "design"]}, "actor", model.nu, **actor_cfg)
+    actor, _ = build_models(cfg)
     actor.load_state_dict(data["actor_state_dict"])
     actor.eval()
     policy = None
@@ -119,12 +130,24 @@ def evaluate(
     seed: int = 0,
     task: TaskConfig | None = None,
     threads: int = 1,
+    env: MyoLegVecEnv | None = None,
 ) -> dict[str, Any]:
-    """E deterministic episodes of ``controller`` on the body ``triads``: mean and spread of return, length, falls."""
+    """E deterministic episodes of ``controller`` on the body ``triads``: mean and spread of return, length, falls.
+
+    ``env`` (E envs on ``terrain``) is reused instead of building one, e.g. by a sweep worker for every candidate: it
+    is reseeded and given the body, so the episodes are those a fresh env would run.
+    """
     if episodes < 1:
         raise InputError(f"episodes must be >= 1, got {episodes}")
     task = task or controller.cfg.task
-    env = MyoLegVecEnv(terrain, SimConfig(num_envs=episodes, threads=threads, seed=seed), task, designs=triads)
+    own = env is None
+    if own:
+        env = MyoLegVecEnv(terrain, SimConfig(num_envs=episodes, threads=threads, seed=seed), task, designs=triads)
+    else:
+        if env.num_envs != episodes:
+            raise ValueError(f"an evaluation env of {env.num_envs} envs cannot run {episodes} episodes")
+        env.reseed(seed)
+        env.set_designs(triads, now=True)
     finished: dict[int, dict[str, float]] = {}
     diverged = 0
     obs = env.get_observations()
@@ -144,7 +167,8 @@ def evaluate(
             if len(finished) == episodes:
                 break
     finally:
-        env.close()
+        if own:
+            env.close()
     return _summary([finished[i] for i in sorted(finished)], diverged)
 
 

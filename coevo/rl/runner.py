@@ -96,9 +96,12 @@ class Runner(OnPolicyRunner):
 
     alg: DesignPPO
 
-    def __init__(self, env: VecEnv, cfg: dict, log_dir: str | Path, on_iteration: Callable[[Iteration], None]) -> None:
+    def __init__(
+        self, env: VecEnv, cfg: dict, log_dir: str | Path | None, on_iteration: Callable[[Iteration], None]
+    ) -> None:
+        """``log_dir`` None: no TensorBoard, no checkpoints, no callback (a sweep worker's fine-tuning)."""
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the whole model at construction
-            super().__init__(env, cfg, log_dir=str(log_dir), device="cpu")
+            super().__init__(env, cfg, log_dir=None if log_dir is None else str(log_dir), device="cpu")
         old = self.logger
         self.logger = TrainingLogger(
             log_dir=old.log_dir, cfg=old.cfg, env_cfg=old.env_cfg, num_envs=old.num_envs, is_distributed=False,

@@ -32,7 +32,14 @@ from coevo.rl.runner import Iteration, Runner
 from coevo.sim.myoleg import load_model
 
 #: Keys a resumed run may change: its budget and checkpointing, nothing that shapes what is learned.
-RESUMABLE_KEYS = ("train.iterations", "train.env_steps", "train.checkpoint_every", "train.keep_checkpoints")
+RESUMABLE_KEYS = (
+    "train.iterations",
+    "train.env_steps",
+    "train.checkpoint_every",
+    "train.keep_checkpoints",
+    "sweep.generations",
+    "sweep.env_steps",
+)
 
 
 def _flat(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -126,6 +126,10 @@ class MyoLegVecEnv(VecEnv):
         self.design_source = source
         self.reset()
 
+    def reseed(self, seed: int) -> None:
+        """Env i draws its terrains from ``seed + i`` again, as if built with that seed (from the next reset)."""
+        self.batch.rngs = [np.random.default_rng(seed + i) for i in range(self.num_envs)]
+
     @property
     def designs(self) -> np.ndarray:
         """(N, n_muscles, 3) the body each env carries now."""

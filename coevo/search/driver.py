@@ -1,0 +1,410 @@
+"""``coevo sweep``: the Ray driver running CMA-ES over the design space's latent.
+
+Each generation: the shared controller's weights go into Ray's object store once, every candidate z goes to a
+pool of long-lived workers (:class:`~coevo.search.worker.CandidateWorker` actors), results are collected as they
+finish (``ray.wait``), then the shared controller follows the fine-tuned ones (``sweep.update``) and CMA-ES is
+told the fitnesses. Only the driver writes: the generation's ``candidates`` and ``generations`` rows go to files
+named for the generation (written atomically, so a redone generation replaces them), then the sweep state
+(CMA-ES's own pickle, the shared weights, counters) is checkpointed. ``--resume`` continues after the last
+complete generation, so a sweep killed at any moment ends with every (generation, candidate) once.
+
+Failures: a worker that dies mid-candidate is restarted by Ray and the candidate retried on it, up to
+``sweep.attempts`` tries, then recorded ``failed`` with its error; CMA-ES gets a finite penalty for it (the
+generation's worst fitness minus 1, never NaN or −inf, which cma 4.5 would turn into the median or a best-ever).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import pickle
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+import torch
+
+from coevo.config import ConfigError, to_dict, write_config
+from coevo.errors import InputError
+from coevo.experiment import ExperimentConfig, method_name
+from coevo.morphology.spaces import DesignSpace
+from coevo.results.store import write_part
+from coevo.rl import checkpoint
+from coevo.rl.evaluate import build_models
+from coevo.rl.train import code_version, config_hash, design_space, train
+from coevo.search import cluster
+from coevo.search.worker import CandidateWorker, Weights, to_numpy
+
+STATE = "sweep_state.pt"
+_PING = -1  # marks a future that waits for a restarted worker, not a candidate
+STATE_FORMAT = 1
+
+
+def default_run_dir(cfg: ExperimentConfig, root: str | Path = "results") -> Path:
+    """``results/<experiment>/<terrain>-seed<seed>-<UTC time>/`` (experiment: ``sweep-<method>``)."""
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    name = cfg.sweep.experiment or f"sweep-{method_name(cfg)}"
+    return Path(root) / name / f"{cfg.terrain}-seed{cfg.sweep.seed}-{stamp}"
+
+
+# -- starting points ---------------------------------------------------------------------------------------------
+def _controller(cfg: ExperimentConfig, run_dir: Path, stream: TextIO | None) -> tuple[ExperimentConfig, Weights, str]:
+    """The shared controller's weights, and the config with the controller's networks."""
+    sw = cfg.sweep
+    path = sw.controller
+    if path is None and sw.pretrain_iterations:
+        out = run_dir / "controller"
+        if not checkpoint.checkpoints(out):
+            if stream:
+                stream.write(
+                    f"sweep: training the shared controller first ({sw.pretrain_iterations} iterations, {out})\n"
+                )
+            pre = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, iterations=sw.pretrain_iterations,
+                                                                     env_steps=None))  # fmt: skip
+            train(pre, out, resume=(out / "config.yaml").exists(), stream=stream)
+        path = str(out)
+    if path is None:
+        torch.manual_seed(sw.seed)
+        actor, critic = build_models(cfg)
+        return cfg, to_numpy(actor, critic), "random"
+    data = checkpoint.read(path)
+    meta = data["coevo"]["meta"]
+    from coevo.rl.train import run_meta
+
+    ours = run_meta(cfg, design_space(cfg))
+    if meta.get("obs_layout") != ours["obs_layout"]:
+        raise checkpoint.CheckpointError(f"{data['path']}: made for another observation layout than this sweep's")
+    # The sweep's workers build the controller's own networks.
+    net = meta["config"]["train"]["network"]
+    from coevo.config import from_dict
+    from coevo.experiment import NetworkConfig
+
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, network=from_dict(NetworkConfig, net)))
+    actor, critic = build_models(cfg)
+    try:
+        actor.load_state_dict(data["actor_state_dict"])
+        critic.load_state_dict(data["critic_state_dict"])
+    except RuntimeError as err:
+        raise checkpoint.CheckpointError(f"{data['path']}: its networks do not load ({err})") from None
+    return cfg, to_numpy(actor, critic), data["path"]
+
+
+def _start_z(cfg: ExperimentConfig, space: DesignSpace) -> np.ndarray:
+    start = cfg.sweep.start
+    if start is None:
+        return np.zeros(space.dim)
+    p = Path(start)
+    if p.suffix == ".json":
+        try:
+            z = np.asarray(json.loads(p.read_text())["z"], dtype=float)
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise ConfigError(f"sweep.start {p}: not a design file with 'z' ({err})") from None
+    else:
+        from coevo.rl.evaluate import load_controller
+
+        ctl = load_controller(p)
+        if ctl.space.describe() != space.describe():
+            raise checkpoint.CheckpointError(f"sweep.start {p}: its design policy searched another design space")
+        z = ctl.default_z()
+    space.decode(z)  # length and finiteness, with the error naming the space
+    return np.clip(z, space.lower, space.upper)
+
+
+# -- the sweep ---------------------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class _State:
+    generation: int  # generations completed
+    es: Any
+    weights: Weights
+    env_steps: int
+    wall_s: float
+    best: dict[str, Any] | None
+
+
+def _save_state(run_dir: Path, state: _State) -> None:
+    blob = {
+        "format": STATE_FORMAT,
+        "generation": state.generation,
+        "cma": torch.frombuffer(bytearray(pickle.dumps(state.es)), dtype=torch.uint8) if state.es else None,
+        "weights": {n: {k: torch.as_tensor(np.array(v)) for k, v in m.items()} for n, m in state.weights.items()},
+        "env_steps": state.env_steps,
+        "wall_s": state.wall_s,
+        "best": json.dumps(state.best),
+    }
+    tmp = run_dir / f".{STATE}.tmp"
+    torch.save(blob, tmp)
+    os.replace(tmp, run_dir / STATE)
+
+
+def _load_state(run_dir: Path) -> _State:
+    path = run_dir / STATE
+    if not path.is_file():
+        raise InputError(f"--resume {run_dir}: no {STATE} (no generation completed yet, or not a sweep folder)")
+    try:
+        blob = torch.load(path, weights_only=True)
+        es = pickle.loads(blob["cma"].numpy().tobytes()) if blob["cma"] is not None else None
+    except Exception as err:  # torch and pickle raise several types for a damaged file
+        raise InputError(f"{path}: truncated or corrupted sweep state ({type(err).__name__}: {err})") from None
+    if blob.get("format") != STATE_FORMAT:
+        raise InputError(f"{path}: sweep state format {blob.get('format')}, this coevo reads {STATE_FORMAT}")
+    weights = {n: {k: v.numpy() for k, v in m.items()} for n, m in blob["weights"].items()}
+    return _State(int(blob["generation"]), es, weights, int(blob["env_steps"]), float(blob["wall_s"]),
+                  json.loads(blob["best"]))  # fmt: skip
+
+
+def _cma(space: DesignSpace, z0: np.ndarray, cfg: ExperimentConfig) -> Any:
+    if space.dim == 0:
+        return None  # the fixed body: every candidate is the unmodified body (the baseline's budget, no search)
+    import cma
+
+    opts = {"bounds": [space.lower.tolist(), space.upper.tolist()], "popsize": cfg.sweep.population,
+            "seed": cfg.sweep.seed + 1, "verb_log": 0, "verb_disp": 0, "verbose": -9}  # fmt: skip
+    return cma.CMAEvolutionStrategy(z0.tolist(), cfg.sweep.sigma0, opts)
+
+
+def _update(rule: str, weights: Weights, results: list[tuple[float, Weights]]) -> Weights:
+    """The shared controller after a generation, from (fitness, fine-tuned weights) of its successful candidates."""
+    if rule == "frozen" or not results:
+        return weights
+    ranked = sorted(results, key=lambda r: -r[0])
+    if rule == "best":
+        return ranked[0][1]
+    if rule == "mean":
+        w = np.full(len(ranked), 1 / len(ranked))
+    else:  # CMA-ES's recombination weights over the best half
+        mu = max(1, len(ranked) // 2)
+        w = np.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
+        w /= w.sum()
+        ranked = ranked[:mu]
+    out: Weights = {}
+    for name in weights:
+        out[name] = {}
+        for k, v in weights[name].items():
+            stacked = np.stack([r[1][name][k] for r in ranked]).astype(np.float64)
+            mixed = np.tensordot(w, stacked, axes=1)
+            out[name][k] = mixed.round().astype(v.dtype) if v.dtype.kind in "iu" else mixed.astype(v.dtype)
+    return out
+
+
+def sweep(
+    cfg: ExperimentConfig,
+    run_dir: str | Path,
+    resume: bool = False,
+    stream: TextIO | None = None,
+    address: str | None = None,
+) -> dict[str, Any]:
+    """Run (or continue) the sweep of ``cfg`` in ``run_dir``; returns its summary and best design."""
+    import ray
+    from ray.exceptions import RayActorError, RayError
+
+    run_dir = Path(run_dir)
+    space = design_space(cfg)
+    method = method_name(cfg)
+    if not resume and (run_dir / STATE).exists():
+        raise ConfigError(
+            f"{run_dir} already holds a sweep; continue it with --resume {run_dir} or choose another --out"
+        )
+    state = _load_state(run_dir) if resume else None
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_config(cfg, run_dir / "config.yaml")
+    cfg, weights, controller_from = _controller(cfg, run_dir, stream)
+    if state is None:
+        state = _State(0, _cma(space, _start_z(cfg, space), cfg), weights, 0, 0.0, None)
+    sw = cfg.sweep
+    fixed_cols = {"experiment": sw.experiment or f"sweep-{method}", "run_id": run_dir.name, "method": method,
+                  "terrain": cfg.terrain, "seed": sw.seed, "code_version": code_version(),
+                  "config_hash": config_hash(cfg)}  # fmt: skip
+    cluster.start(address, num_cpus=None if address else max(os.cpu_count() or 1, sw.workers * sw.worker_cpus))
+    remote = ray.remote(num_cpus=sw.worker_cpus, max_restarts=-1, max_task_retries=0)(CandidateWorker)
+    cfg_dict = to_dict(cfg)
+    workers = [remote.remote(cfg_dict, i) for i in range(sw.workers)]
+    session_start, session_gens = time.perf_counter(), 0
+    interrupted = False
+    try:
+        while not _done(cfg, state):
+            g = state.generation
+            gen_start = time.perf_counter()
+            zs = np.asarray(state.es.ask()) if state.es is not None else np.zeros((sw.population, 0))
+            ref = ray.put(state.weights)
+            eval_seed = 1000 * sw.seed + 10 * g
+            pending = deque(range(len(zs)))
+            tries = [0] * len(zs)
+            done: dict[int, dict[str, Any]] = {}
+            futures: dict[Any, tuple[int, int]] = {}
+            idle = list(range(sw.workers))
+            try:
+                while pending or futures:
+                    while pending and idle:
+                        i, w = pending.popleft(), idle.pop()
+                        tries[i] += 1
+                        seed = 100_000 * (sw.seed + 1) + 100 * g + i
+                        futures[workers[w].evaluate_candidate.remote(ref, zs[i], eval_seed, seed)] = (i, w)
+                    ready, _ = ray.wait(list(futures), num_returns=1)
+                    i, w = futures.pop(ready[0])
+                    if i == _PING:  # a restarted worker answers: it takes candidates again
+                        try:
+                            ray.get(ready[0])
+                            idle.append(w)
+                        except RayError:
+                            futures[workers[w].pid.remote()] = (_PING, w)
+                        continue
+                    try:
+                        done[i] = {**ray.get(ready[0]), "status": "ok", "error": "", "attempt": tries[i]}
+                        if done[i]["diverged"]:
+                            done[i]["status"] = "diverged"
+                        idle.append(w)
+                    except RayError as err:
+                        if isinstance(err, RayActorError):
+                            futures[workers[w].pid.remote()] = (_PING, w)  # Ray restarts it; use it when it answers
+                        else:
+                            idle.append(w)
+                        if tries[i] < sw.attempts:
+                            pending.appendleft(i)
+                        else:
+                            done[i] = {"status": "failed", "error": str(err).splitlines()[0][:500], "attempt": tries[i]}
+            except KeyboardInterrupt:
+                interrupted = True
+                # Record what is in flight, then stop: the generation is redone on --resume, replacing these rows.
+                for f, (i, _) in futures.items():
+                    if i == _PING:
+                        continue
+                    try:
+                        done[i] = {**ray.get(f), "status": "ok", "error": "", "attempt": tries[i]}
+                    except RayError as err:
+                        done[i] = {"status": "failed", "error": str(err).splitlines()[0][:500], "attempt": tries[i]}
+            rows = [_candidate_row(fixed_cols, space, g, i, zs[i], done[i]) for i in sorted(done)]
+            write_part(run_dir, "candidates", f"gen-{g:05d}", rows)
+            if interrupted:
+                break
+            fit = [done[i].get("fitness", math.nan) for i in range(len(zs))]
+            finite = [f for f in fit if math.isfinite(f)]
+            penalty = (min(finite) - 1.0) if finite else 0.0
+            fit = [f if math.isfinite(f) else penalty for f in fit]
+            if state.es is not None:
+                state.es.tell(zs.tolist(), [-f for f in fit])  # cma minimises
+            ok = [(done[i]["fitness"], done[i]["weights"]) for i in range(len(zs)) if done[i]["status"] != "failed"]
+            state.weights = _update(sw.update, state.weights, ok)
+            gen_steps = sum(done[i].get("env_steps", 0) for i in done)
+            state.env_steps += gen_steps
+            state.wall_s += time.perf_counter() - gen_start
+            best_i = int(np.argmax(fit))
+            if ok and (state.best is None or fit[best_i] > state.best["fitness"]):
+                state.best = _best_design(space, zs[best_i], fit[best_i], g, best_i)
+            gen_row = {
+                **{
+                    k: fixed_cols[k]
+                    for k in ("experiment", "run_id", "method", "terrain", "seed", "code_version", "config_hash")
+                },  # fmt: skip
+                "generation": g,
+                "best_fitness": max(fit),
+                "mean_fitness": float(np.mean(fit)),
+                "median_fitness": float(np.median(fit)),
+                "sigma": float(state.es.sigma) if state.es is not None else 0.0,
+                "mean_z": (np.asarray(state.es.mean).tolist() if state.es is not None else []),
+                "evaluations": len(zs),
+                "failures": sum(done[i]["status"] == "failed" for i in done),
+                "env_steps": state.env_steps,
+                "wall_s": state.wall_s,
+                "update_rule": sw.update,
+            }
+            write_part(run_dir, "generations", f"gen-{g:05d}", [gen_row])
+            if state.best is not None:
+                (run_dir / ".best_design.json.tmp").write_text(json.dumps(state.best, indent=1) + "\n")
+                os.replace(run_dir / ".best_design.json.tmp", run_dir / "best_design.json")
+            state.generation = g + 1
+            _save_state(run_dir, state)
+            session_gens += 1
+            if stream is not None:
+                per = (time.perf_counter() - session_start) / session_gens
+                total = _total_generations(cfg, state)
+                eta = time.strftime("%H:%M:%S", time.gmtime(per * max(total - state.generation, 0)))
+                r = gen_row
+                stream.write(
+                    f"[sweep {method} {cfg.terrain}] gen {state.generation}/{total}  best {r['best_fitness']:8.2f}"
+                    f"  mean {r['mean_fitness']:8.2f}  sigma {r['sigma']:.3f}  evals {len(done)} failed {r['failures']}"
+                    f"  env steps {state.env_steps:,}  wall {state.wall_s:.0f} s  ETA {eta}\n"
+                )
+                stream.flush()
+    finally:
+        for w in workers:
+            ray.kill(w)
+        if not address:
+            cluster.stop()
+    return {
+        "run_dir": str(run_dir),
+        "method": method,
+        "terrain": cfg.terrain,
+        "generations": state.generation,
+        "interrupted": interrupted,
+        "env_steps": state.env_steps,
+        "wall_s": state.wall_s,
+        "controller": controller_from,
+        "best": state.best,
+    }
+
+
+def _done(cfg: ExperimentConfig, state: _State) -> bool:
+    sw = cfg.sweep
+    if sw.env_steps is not None:
+        return state.env_steps >= sw.env_steps
+    return state.generation >= sw.generations
+
+
+def _total_generations(cfg: ExperimentConfig, state: _State) -> int:
+    sw = cfg.sweep
+    if sw.env_steps is None or state.generation == 0:
+        return sw.generations
+    return max(state.generation, math.ceil(sw.env_steps / (state.env_steps / state.generation)))
+
+
+def _best_design(space: DesignSpace, z: np.ndarray, fitness: float, generation: int, index: int) -> dict[str, Any]:
+    decoded = space.decode(z)
+    triads = decoded.triads[space.groups.representatives]
+    return {
+        "space": space.name,
+        "dim": space.dim,
+        "z": np.asarray(z, dtype=float).tolist(),
+        "fitness": float(fitness),
+        "generation": generation,
+        "candidate": index,
+        "clip_l1": float(decoded.clip_l1),
+        "groups": {
+            g: dict(zip(("sigma", "nu", "kappa"), map(float, t), strict=True))
+            for g, t in zip(space.groups.group_names, triads, strict=True)
+        },  # fmt: skip
+    }
+
+
+def _candidate_row(fixed: dict[str, Any], space: DesignSpace, g: int, i: int, z: np.ndarray, r: dict) -> dict:
+    triads = r.get("triads")
+    if triads is None:
+        triads = space.decode(z).triads[space.groups.representatives]
+    nan = math.nan
+    return {
+        **fixed,
+        "space": space.name,
+        "generation": g,
+        "candidate": i,
+        "attempt": r["attempt"],
+        "status": r["status"],
+        "error": r["error"],
+        "z": np.asarray(z, dtype=float).tolist(),
+        "sigma": triads[:, 0].tolist(),
+        "nu": triads[:, 1].tolist(),
+        "kappa": triads[:, 2].tolist(),
+        "clip_l1": r.get("clip_l1", float(space.decode(z).clip_l1)),
+        "fitness": r.get("fitness", nan),
+        "return_before": r.get("return_before", nan),
+        "return_std": r.get("return_std", nan),
+        "length_mean": r.get("length_mean", nan),
+        "fell_fraction": r.get("fell_fraction", nan),
+        "diverged": r.get("diverged", 0),
+        "env_steps": r.get("env_steps", 0),
+        "wall_s": r.get("wall_s", nan),
+        "node": r.get("node", ""),
+        "worker": r.get("worker", -1),
+    }

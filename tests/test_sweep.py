@@ -1,0 +1,154 @@
+"""The sweep service on real Ray (local, and two nodes on loopback), real MyoLeg, real rsl-rl, real Parquet."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import psutil
+import pytest
+
+from coevo.cli import main
+from coevo.errors import InputError
+from coevo.experiment import load
+from coevo.results import load as load_table
+from coevo.search import cluster
+from coevo.search.driver import sweep
+
+TINY = [
+    "sim.num_envs=4",
+    "sim.threads=1",
+    "task.max_episode_steps=20",
+    "train.steps_per_env=8",
+    "train.network.actor_hidden=[32,32]",
+    "train.network.critic_hidden=[32,32]",
+    "train.ppo.epochs=1",
+    "train.ppo.mini_batches=2",
+    "sweep.generations=2",
+    "sweep.population=3",
+    "sweep.pretrain_iterations=2",
+    "sweep.finetune_iterations=1",
+    "sweep.eval_episodes=2",
+    "sweep.workers=2",
+    "sweep.worker_envs=2",
+]
+
+
+@pytest.fixture(autouse=True)
+def ray_token(scratch, monkeypatch):
+    # Ray's token file goes to the tests' folder, never the user's ~/.ray; one per session, as Ray caches it.
+    monkeypatch.setenv("RAY_AUTH_TOKEN_PATH", str(scratch / "ray" / "auth_token"))
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+
+
+def tiny(basis, *more):
+    return load("default", [*TINY, f"design.basis={basis}", *more])
+
+
+def keys(run):
+    c = load_table(run, "candidates")
+    return sorted(zip(c.generation, c.candidate, strict=True)), c
+
+
+def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
+    run = tmp_path / "sweep"
+    result = sweep(tiny(small_basis_file), run)
+    assert result["generations"] == 2 and not result["interrupted"]
+    got, cand = keys(run)
+    assert got == [(g, i) for g in range(2) for i in range(3)]  # every (generation, candidate) once
+    assert (cand.status == "ok").all() and np.isfinite(cand.fitness).all() and (cand.env_steps > 0).all()
+    assert cand.z.map(len).eq(15).all() and cand.sigma.map(len).eq(40).all()
+    gens = load_table(run, "generations")
+    assert gens.generation.tolist() == [0, 1] and (gens.evaluations == 3).all()
+    assert gens.env_steps.is_monotonic_increasing and (gens.sigma > 0).all()
+    best = json.loads((run / "best_design.json").read_text())
+    assert best["fitness"] == pytest.approx(cand.fitness.max())
+    # The best design is a file the rest of coevo reads: eval (with the pretrained controller) and a sweep's start.
+    assert main(["eval", str(run / "controller"), "--design", str(run / "best_design.json"), "--episodes", "1"]) == 0
+    assert sweep(tiny(small_basis_file, f"sweep.start={run / 'best_design.json'}", "sweep.generations=1",
+                      f"sweep.controller={run / 'controller'}"), tmp_path / "again")["generations"] == 1  # fmt: skip
+
+
+def test_fixed_body_sweep_is_the_baseline_without_search(tmp_path):
+    run = tmp_path / "fixed"
+    sweep(load("fixed", [*TINY, "sweep.generations=1", "sweep.pretrain_iterations=0"]), run)
+    _, cand = keys(run)
+    assert len(cand) == 3 and cand.z.map(len).eq(0).all()
+    assert load_table(run, "generations").sigma.tolist() == [0.0]
+
+
+def test_two_node_cluster_runs_candidates_on_both_nodes(small_basis_file, tmp_path, monkeypatch):
+    from ray.cluster_utils import Cluster
+
+    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # every Ray port on 127.0.0.1
+    c = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
+    try:
+        c.add_node(num_cpus=1)
+        c.wait_for_nodes()
+        cfg = tiny(small_basis_file, "sweep.population=4", "sweep.generations=1")
+        sweep(cfg, tmp_path / "multi", address=c.address)
+        got, cand = keys(tmp_path / "multi")
+        assert got == [(0, i) for i in range(4)]
+        assert cand.node.nunique() == 2  # a worker on each node
+    finally:
+        cluster.stop()
+        c.shutdown()
+
+
+def _kill_a_worker_mid_candidate(stop):
+    while not stop.is_set():
+        for p in psutil.process_iter(["cmdline"]):
+            if any("CandidateWorker.evaluate_candidate" in part for part in (p.info["cmdline"] or [])):
+                p.send_signal(signal.SIGKILL)
+                return
+        time.sleep(0.05)
+
+
+def test_a_worker_killed_mid_candidate_is_retried(small_basis_file, tmp_path):
+    stop = threading.Event()
+    killer = threading.Thread(target=_kill_a_worker_mid_candidate, args=(stop,), daemon=True)
+    killer.start()
+    try:
+        sweep(tiny(small_basis_file, "sweep.generations=1", "sweep.finetune_iterations=3"), tmp_path / "s")
+    finally:
+        stop.set()
+    got, cand = keys(tmp_path / "s")
+    assert got == [(0, i) for i in range(3)]  # no row lost or duplicated
+    assert (cand.attempt == 2).any()  # the killed candidate ran again
+    assert cand.status.isin(["ok", "diverged"]).all()
+
+
+def test_a_killed_driver_resumes_with_every_key_once(small_basis_file, tmp_path):
+    run = tmp_path / "s"
+    args = [sys.executable, "-m", "coevo.cli", "sweep", "--local", "--out", str(run),
+            *[f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}", "sweep.generations=3"]]]  # fmt: skip
+    # Its own process group: the driver and the local Ray it started are killed together, by group id.
+    proc = subprocess.Popen(
+        args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy(), start_new_session=True
+    )
+    try:
+        deadline = time.time() + 240
+        while not (run / "generations" / "gen-00000.parquet").exists():
+            assert proc.poll() is None and time.time() < deadline, "the sweep did not reach its first generation"
+            time.sleep(0.2)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # mid-sweep: generation 1 is in flight
+        proc.wait()
+    assert main(["sweep", "--resume", str(run), "--local"]) == 0
+    got, _ = keys(run)
+    assert got == [(g, i) for g in range(3) for i in range(3)]
+    assert load_table(run, "generations").generation.tolist() == [0, 1, 2]
+
+
+def test_resume_needs_a_sweep_state_and_a_sound_one(small_basis_file, tmp_path):
+    cfg = tiny(small_basis_file)
+    with pytest.raises(InputError, match="no sweep_state.pt"):
+        sweep(cfg, tmp_path / "none", resume=True)
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "sweep_state.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(InputError, match="truncated or corrupted sweep state"):
+        sweep(cfg, tmp_path / "bad", resume=True)
