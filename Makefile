@@ -1,11 +1,14 @@
-# The two commands of the README: `make test` and `make sweep` (a later issue).
+# The two commands of the README: `make test` and `make sweep`.
 # Each creates .venv and installs what is missing; a stamp keyed on pyproject.toml keeps reruns quick.
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.coevo-installed
 
-.PHONY: install test lint bench basis clean
+CONFIG ?= default
+OUT    ?=
+
+.PHONY: install test lint bench basis sweep clean
 
 install: $(STAMP)
 
@@ -26,9 +29,21 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/coevo bench sim
+	$(VENV)/bin/coevo bench train
 
 basis: $(STAMP)
 	$(VENV)/bin/coevo basis
+
+# The sweep: local Ray on this machine (loopback), or, with RAY_ADDRESS set, submitted to that cluster with
+# `ray job submit` (OUT must then be an absolute path the driver's node can write). make sweep CONFIG=debug is short.
+sweep: $(STAMP)
+	$(VENV)/bin/coevo basis --config $(CONFIG) --if-missing
+ifeq ($(RAY_ADDRESS),)
+	$(VENV)/bin/coevo sweep --local --config $(CONFIG) $(if $(OUT),--out $(OUT))
+else
+	@case "$(OUT)" in /*|*://*) ;; *) echo "make sweep: with RAY_ADDRESS set, OUT must be an absolute path or a URI (a relative one lands in Ray's unpacked working copy and is lost)"; exit 2;; esac
+	$(VENV)/bin/ray job submit --address "$(RAY_ADDRESS)" -- coevo sweep --config $(CONFIG) --out $(OUT)
+endif
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -41,6 +41,12 @@ def cmd_basis(args: argparse.Namespace) -> None:
     cfg = _config(args)
     # The basis lands where the design space will read it (design.basis), unless --out says otherwise.
     out = Path(args.out) if args.out else Path(cfg.design.basis).parent
+    if cfg.design.space != "spectral" and args.if_missing:
+        print(f"a {cfg.design.space} design space needs no basis")
+        return
+    if (out / "basis.npz").exists() and args.if_missing:
+        print(f"{out / 'basis.npz'} exists")
+        return
     if (out / "basis.npz").exists() and not args.force:
         # Runs made with the old basis refer to it: replacing it must be asked for.
         raise ConfigError(f"{out / 'basis.npz'} exists; pass --force to replace it, or --out another folder")
@@ -344,6 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--out", help="output folder (default: the folder of design.basis)")
     p.add_argument("--force", action="store_true", help="replace an existing basis")
+    p.add_argument("--if-missing", action="store_true", help="do nothing when the basis exists (make sweep)")
 
     p = add("design", cmd_design, "decode a latent design z and print its per-group triads")
     _common(p)

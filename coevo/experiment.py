@@ -104,7 +104,7 @@ class TrainConfig:
 class SweepConfig:
     """``coevo sweep``: CMA-ES over the design space's latent, candidates fine-tuning a shared controller."""
 
-    generations: int = option(10, "CMA-ES generations (ignored when env_steps is set)", ge=1)
+    generations: int = option(40, "CMA-ES generations (ignored when env_steps is set)", ge=1)
     env_steps: int | None = option(None, "budget in env steps over all candidates; sets generations", ge=1)
     population: int = option(8, "candidates per generation", ge=2)
     sigma0: float = option(0.3, "initial CMA-ES step size in latent units (as train.design_policy.init_std)", gt=0)
@@ -112,7 +112,7 @@ class SweepConfig:
     start: str | None = option(None, "initial mean: a design JSON with 'z' or a train run/checkpoint (null: z = 0)")
     controller: str | None = option(None, "shared controller: a coevo train checkpoint or run folder")
     pretrain_iterations: int = option(
-        100, "without a controller: coevo train iterations of this config first (0: random weights)", ge=0
+        300, "without a controller: coevo train iterations of this config first (0: random weights)", ge=0
     )
     finetune_iterations: int = option(5, "PPO iterations each candidate fine-tunes the shared controller", ge=0)
     finetune_lr: float = option(3e-4, "fixed learning rate of the fine-tuning (candidates stay comparable)", gt=0)

@@ -83,14 +83,14 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     baseline_decay: 0.95
 
 sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fine-tune a shared controller
-  generations: 10      # unless env_steps is set
+  generations: 40      # unless env_steps is set (about an hour on 2 cores with the pretraining below)
   env_steps: null      # budget over all candidates (fine-tuning and evaluation)
   population: 8
   sigma0: 0.3          # latent units, the same scale as train.design_policy.init_std
   seed: 0
   start: null          # initial mean: design JSON with z, or a train run/checkpoint (its design policy mean)
   controller: null     # shared controller: a coevo train checkpoint or run folder
-  pretrain_iterations: 100  # without a controller: train this config first for this many iterations (0: random)
+  pretrain_iterations: 300  # without a controller: train this config first for this many iterations (0: random)
   finetune_iterations: 5
   finetune_lr: 0.0003  # fixed schedule, so candidates of a generation are comparable
   eval_episodes: 4
