@@ -233,6 +233,10 @@ def cmd_bench(args: argparse.Namespace) -> None:
         from coevo.rl.bench import run_train_bench
 
         figures, text = run_train_bench(_config(args), args.iterations, args.rounds or 2, args.naive_envs)
+    elif args.what == "sweep":
+        from coevo.search.bench import run_sweep_bench
+
+        figures, text = run_sweep_bench(_config(args), args.generations, args.seconds)
     else:
         from coevo.sim.bench import run_sim_bench
 
@@ -326,6 +330,8 @@ def cmd_sweep(args: argparse.Namespace) -> None:
     if best:
         lines.append(f"best design: fitness {best['fitness']:.2f} (generation {best['generation']}), best_design.json")
     _emit(args, result, "\n".join(lines))
+    if result["interrupted"]:
+        raise SystemExit(130)  # Ctrl-C: the candidates in flight were recorded; --resume continues
 
 
 def _common(p: argparse.ArgumentParser, config: bool = True) -> None:
@@ -393,8 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--list", action="store_true", help="list the shipped configs")
 
-    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim`, `coevo bench train`")
-    p.add_argument("what", choices=["sim", "train"], help="what to benchmark")
+    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim`, `coevo bench train`, `coevo bench sweep`")
+    p.add_argument("what", choices=["sim", "train", "sweep"], help="what to benchmark")
     p.add_argument("--rounds", type=int, help="rounds over all rows; each row keeps its best (sim: 3, train: 2)")
     g = p.add_argument_group("sim")
     g.add_argument("--envs", type=int, nargs="+", default=[1, 16, 64], help="batch sizes N")
@@ -404,6 +410,8 @@ def build_parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("train (the config's sim, task and train sections: --config, --set)")
     g.add_argument("--iterations", type=int, default=4, help="measured iterations per round (after one warm-up)")
     g.add_argument("--naive-envs", type=int, default=16, help="MyoSuite envs of the naive loop")
+    g = p.add_argument_group("sweep (the config's sweep section; --seconds for raw mj_step)")
+    g.add_argument("--generations", type=int, default=3, help="generations per sweep, the first a warm-up")
     _common(p)
     return parser
 

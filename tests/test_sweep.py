@@ -146,9 +146,49 @@ def test_a_killed_driver_resumes_with_every_key_once(small_basis_file, tmp_path)
 
 def test_resume_needs_a_sweep_state_and_a_sound_one(small_basis_file, tmp_path):
     cfg = tiny(small_basis_file)
-    with pytest.raises(InputError, match="no sweep_state.pt"):
+    with pytest.raises(InputError, match="not a sweep folder"):
         sweep(cfg, tmp_path / "none", resume=True)
     (tmp_path / "bad").mkdir()
     (tmp_path / "bad" / "sweep_state.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(InputError, match="truncated or corrupted sweep state"):
         sweep(cfg, tmp_path / "bad", resume=True)
+
+
+def test_ctrl_c_records_the_candidates_in_flight_and_resume_completes(small_basis_file, tmp_path):
+    run = tmp_path / "s"
+    args = [sys.executable, "-m", "coevo.cli", "sweep", "--local", "--out", str(run),
+            *[f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}", "sweep.finetune_iterations=3"]]]  # fmt: skip
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
+                            start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.time() + 240
+        while not any(
+            any("CandidateWorker.evaluate_candidate" in a for a in (p.info["cmdline"] or []))
+            for p in psutil.process_iter(["cmdline"])
+        ):
+            assert proc.poll() is None and time.time() < deadline, proc.communicate()
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)  # Ctrl-C while candidates are in flight
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "(interrupted)" in out
+    recorded = load_table(run, "candidates")
+    assert len(recorded) >= 1 and set(recorded.generation) == {0}
+    assert not list(run.rglob(".*.tmp"))  # nothing half-written
+    assert not (run / "sweep_state.pt").exists()  # no generation completed: resume starts it again
+    assert main(["sweep", "--resume", str(run), "--local"]) == 0
+    got, _ = keys(run)
+    assert got == [(g, i) for g in range(2) for i in range(3)]
+
+
+def test_bench_sweep_json(small_basis_file, capsys):
+    sets = [f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}"]]
+    assert main(["bench", "sweep", "--generations", "2", "--seconds", "0.3", "--json", *sets]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    one, two = figures["sweeps"]
+    assert one["workers"] == 1 and two["workers"] == 2 and one["candidates"] == two["candidates"] == 3
+    assert 0 <= one["overhead_fraction"] < 1 and one["candidates_per_hour"] > 0
+    assert figures["scaling_efficiency"] == pytest.approx(figures["worker_speedup"] / figures["raw_scaling"])

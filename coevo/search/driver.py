@@ -208,7 +208,10 @@ def sweep(
         raise ConfigError(
             f"{run_dir} already holds a sweep; continue it with --resume {run_dir} or choose another --out"
         )
-    state = _load_state(run_dir) if resume else None
+    # A sweep stopped before its first generation completed resumes from the start (its partial rows are replaced).
+    state = _load_state(run_dir) if resume and (run_dir / STATE).exists() else None
+    if resume and state is None and not (run_dir / "config.yaml").is_file():
+        raise InputError(f"--resume {run_dir}: not a sweep folder (no {STATE}, no config.yaml)")
     run_dir.mkdir(parents=True, exist_ok=True)
     write_config(cfg, run_dir / "config.yaml")
     cfg, weights, controller_from = _controller(cfg, run_dir, stream)

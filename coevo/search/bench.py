@@ -1,0 +1,84 @@
+"""``coevo bench sweep``: what the sweep service costs beyond its candidates, and how it scales over workers.
+
+In one run: raw ``mj_step`` on 1 and 2 threads (the machine's own 1 → 2 scaling, the ceiling), and the same small
+local sweep with 1 and with 2 workers (random starting weights, no pretraining; its first generation, which waits
+for the actors to build, is a warm-up). Reported per sweep: candidates per hour, and the dispatch overhead — the
+share of the workers' time not spent inside candidates (putting weights, dispatch, collection, the driver's
+writes, waiting for the generation's slowest candidate) — and the scaling efficiency: the 2-worker speed-up over
+raw ``mj_step``'s 2-thread speed-up.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import platform
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from coevo.errors import InputError
+from coevo.experiment import ExperimentConfig
+from coevo.results.store import load as load_table
+from coevo.search.driver import sweep
+from coevo.sim.bench import bench_raw
+
+
+def _measure(cfg: ExperimentConfig, workers: int, folder: Path) -> dict[str, float]:
+    sw = dataclasses.replace(cfg.sweep, workers=workers, worker_cpus=1, pretrain_iterations=0, controller=None)
+    sweep(dataclasses.replace(cfg, sweep=sw), folder)
+    gens = load_table(folder, "generations").sort_values("generation")
+    cand = load_table(folder, "candidates")
+    measured = cand[cand.generation >= 1]
+    wall = float(gens.wall_s.iloc[-1] - gens.wall_s.iloc[0])  # generations 1.. (generation 0 is the warm-up)
+    busy = float(measured.wall_s.sum())
+    return {
+        "workers": workers,
+        "candidates": len(measured),
+        "wall_s": wall,
+        "candidate_s": busy / len(measured),
+        "candidates_per_hour": 3600 * len(measured) / wall,
+        "overhead_fraction": max(0.0, 1 - busy / (workers * wall)),
+    }
+
+
+def run_sweep_bench(cfg: ExperimentConfig, generations: int = 3, seconds: float = 2.0) -> tuple[dict[str, Any], str]:
+    """Measure (see the module docstring); return (figures, printable table)."""
+    if generations < 2:
+        raise InputError("--generations must be >= 2 (the first is a warm-up)")
+    cfg = dataclasses.replace(cfg, sweep=dataclasses.replace(cfg.sweep, generations=generations, env_steps=None))
+    raw = {t: bench_raw(cfg.terrain, seconds, t).wall for t in (1, 2)}
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="coevo-bench-sweep-") as tmp:
+        for w in (1, 2):
+            rows.append(_measure(cfg, w, Path(tmp) / f"w{w}"))
+            print(f"bench sweep: {w} worker(s): {rows[-1]['candidates_per_hour']:.0f} candidates/h", file=sys.stderr)
+    ceiling = raw[2] / raw[1]
+    speedup = rows[1]["candidates_per_hour"] / rows[0]["candidates_per_hour"]
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.system()}"
+    figures = {
+        "machine": machine,
+        "population": cfg.sweep.population,
+        "generations_measured": generations - 1,
+        "raw_mj_step_per_s": {"1": raw[1], "2": raw[2]},
+        "raw_scaling": ceiling,
+        "sweeps": rows,
+        "worker_speedup": speedup,
+        "scaling_efficiency": speedup / ceiling,
+    }
+    lines = [
+        f"coevo bench sweep — {cfg.terrain}, {machine}, population {cfg.sweep.population}, "
+        f"{generations - 1} measured generations, {cfg.sweep.finetune_iterations} fine-tuning iterations per candidate",
+        f"raw mj_step: {raw[1]:.0f} (1 thread), {raw[2]:.0f} (2 threads) physics steps/s: ×{ceiling:.2f}",
+        f"{'workers':>8}{'candidates':>12}{'s each':>9}{'per hour':>10}{'overhead':>10}",
+    ]
+    lines += [
+        f"{r['workers']:>8}{r['candidates']:>12}{r['candidate_s']:>9.2f}{r['candidates_per_hour']:>10.0f}"
+        f"{100 * r['overhead_fraction']:>9.1f}%"
+        for r in rows
+    ]
+    lines.append(
+        f"2 workers / 1 worker: ×{speedup:.2f}; scaling efficiency (over raw's ×{ceiling:.2f}): {speedup / ceiling:.2f}"
+    )
+    return figures, "\n".join(lines)
