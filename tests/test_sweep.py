@@ -156,10 +156,11 @@ def test_resume_needs_a_sweep_state_and_a_sound_one(small_basis_file, tmp_path):
 
 def test_ctrl_c_records_the_candidates_in_flight_and_resume_completes(small_basis_file, tmp_path):
     run = tmp_path / "s"
-    args = [sys.executable, "-m", "coevo.cli", "sweep", "--local", "--out", str(run),
-            *[f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}", "sweep.finetune_iterations=3"]]]  # fmt: skip
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
-                            start_new_session=True)  # fmt: skip
+    sets = [*TINY, f"design.basis={small_basis_file}", "sweep.finetune_iterations=3"]
+    args = [sys.executable, "-m", "coevo.cli", "sweep", "--local", "--out", str(run), *[f"--set={s}" for s in sets]]
+    proc = subprocess.Popen(
+        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(), start_new_session=True
+    )
     try:
         deadline = time.time() + 240
         while not any(
