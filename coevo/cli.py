@@ -246,17 +246,25 @@ def cmd_bench(args: argparse.Namespace) -> None:
     _emit(args, figures, text)
 
 
+def _run_folder(args: argparse.Namespace, default: Callable[[ExperimentConfig], Path]) -> tuple[ExperimentConfig, Path]:
+    """The config and folder of a run: ``--resume DIR`` (its own config) or ``--config/--set`` with ``--out``."""
+    if args.resume:
+        from coevo.rl.train import resume_config
+
+        if args.config or args.out:
+            raise ConfigError(
+                f"--resume DIR continues that {args.command} with its own config: drop --config and --out"
+            )
+        return resume_config(args.resume, args.set or ()), Path(args.resume)
+    cfg = _config(args)
+    return cfg, Path(args.out) if args.out else default(cfg)
+
+
 def cmd_train(args: argparse.Namespace) -> None:
     """SDE co-design training (or a baseline): progress on stderr, the summary and learned design on stdout."""
-    from coevo.rl.train import default_run_dir, resume_config, train
+    from coevo.rl.train import default_run_dir, train
 
-    if args.resume:
-        if args.config or args.out:
-            raise ConfigError("--resume DIR continues that run with its own config: drop --config and --out")
-        cfg, run_dir = resume_config(args.resume, args.set or ()), Path(args.resume)
-    else:
-        cfg = _config(args)
-        run_dir = Path(args.out) if args.out else default_run_dir(cfg)
+    cfg, run_dir = _run_folder(args, default_run_dir)
     result = train(cfg, run_dir, resume=bool(args.resume), stream=sys.stderr)
     design = result["design"]
     lines = [
@@ -308,16 +316,9 @@ def cmd_eval(args: argparse.Namespace) -> None:
 
 def cmd_sweep(args: argparse.Namespace) -> None:
     """CMA-ES over the design space on Ray: progress on stderr, the summary and best design on stdout."""
-    from coevo.rl.train import resume_config
     from coevo.search.driver import default_run_dir, sweep
 
-    if args.resume:
-        if args.config or args.out:
-            raise ConfigError("--resume DIR continues that sweep with its own config: drop --config and --out")
-        cfg, run_dir = resume_config(args.resume, args.set or ()), Path(args.resume)
-    else:
-        cfg = _config(args)
-        run_dir = Path(args.out) if args.out else default_run_dir(cfg)
+    cfg, run_dir = _run_folder(args, default_run_dir)
     address = None if args.local else args.address
     result = sweep(cfg, run_dir, resume=bool(args.resume), stream=sys.stderr, address=address)
     best = result["best"] or {}

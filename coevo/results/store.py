@@ -27,107 +27,91 @@ _META_VERSION = b"coevo.schema_version"
 
 _TERMS = ("vel_reward", "done", "cyclic_hip", "ref_rot", "joint_angle_rew", "act_mag")
 
-#: The tables coevo writes, by name: (schema version, Arrow schema, column documentation).
+#: Every table begins with the run's identity and ends with its provenance.
+_IDENTITY = [("experiment", pa.string()), ("run_id", pa.string()), ("method", pa.string()), ("terrain", pa.string()),
+             ("seed", pa.int64())]  # fmt: skip
+_PROVENANCE = [("code_version", pa.string()), ("config_hash", pa.string())]
+_F, _I, _S, _LIST = pa.float64(), pa.int64(), pa.string(), pa.list_(pa.float64())
+
+
+def _table(*columns: tuple[str, pa.DataType]) -> pa.Schema:
+    return pa.schema([*_IDENTITY, *columns, *_PROVENANCE])
+
+
+#: The tables coevo writes, by name: (schema version, Arrow schema). The README documents every column.
 TABLES: dict[str, tuple[int, pa.Schema]] = {
     "training": (
         1,
-        pa.schema(
-            [
-                ("run_id", pa.string()),
-                ("experiment", pa.string()),
-                ("method", pa.string()),
-                ("terrain", pa.string()),
-                ("seed", pa.int64()),
-                ("iteration", pa.int64()),
-                ("env_steps", pa.int64()),
-                ("wall_s", pa.float64()),
-                ("iteration_s", pa.float64()),
-                ("step_s", pa.float64()),
-                ("inference_s", pa.float64()),
-                ("learn_s", pa.float64()),
-                ("env_steps_per_s", pa.float64()),
-                ("episodes", pa.int64()),
-                ("return_mean", pa.float64()),
-                ("return_std", pa.float64()),
-                ("length_mean", pa.float64()),
-                ("fell_fraction", pa.float64()),
-                *[(f"term_{t}", pa.float64()) for t in _TERMS],
-                ("diverged", pa.int64()),
-                ("design_mean", pa.list_(pa.float64())),
-                ("design_std", pa.list_(pa.float64())),
-                ("design_clip_l1", pa.float64()),
-                ("design_episodes", pa.int64()),
-                ("loss_value", pa.float64()),
-                ("loss_surrogate", pa.float64()),
-                ("loss_entropy", pa.float64()),
-                ("loss_design_surrogate", pa.float64()),
-                ("loss_design_entropy", pa.float64()),
-                ("learning_rate", pa.float64()),
-                ("action_std", pa.float64()),
-                ("code_version", pa.string()),
-                ("config_hash", pa.string()),
-            ]
-        ),
+        _table(
+            ("iteration", _I),
+            ("env_steps", _I),
+            ("wall_s", _F),
+            ("iteration_s", _F),
+            ("step_s", _F),
+            ("inference_s", _F),
+            ("learn_s", _F),
+            ("env_steps_per_s", _F),
+            ("episodes", _I),
+            ("return_mean", _F),
+            ("return_std", _F),
+            ("length_mean", _F),
+            ("fell_fraction", _F),
+            *[(f"term_{t}", _F) for t in _TERMS],
+            ("diverged", _I),
+            ("design_mean", _LIST),
+            ("design_std", _LIST),
+            ("design_clip_l1", _F),
+            ("design_episodes", _I),
+            ("loss_value", _F),
+            ("loss_surrogate", _F),
+            ("loss_entropy", _F),
+            ("loss_design_surrogate", _F),
+            ("loss_design_entropy", _F),
+            ("learning_rate", _F),
+            ("action_std", _F),
+        ),  # fmt: skip
     ),
     "candidates": (
         1,
-        pa.schema(
-            [
-                ("experiment", pa.string()),
-                ("run_id", pa.string()),
-                ("method", pa.string()),
-                ("space", pa.string()),
-                ("terrain", pa.string()),
-                ("seed", pa.int64()),
-                ("generation", pa.int64()),
-                ("candidate", pa.int64()),
-                ("attempt", pa.int64()),
-                ("status", pa.string()),
-                ("error", pa.string()),
-                ("z", pa.list_(pa.float64())),
-                ("sigma", pa.list_(pa.float64())),
-                ("nu", pa.list_(pa.float64())),
-                ("kappa", pa.list_(pa.float64())),
-                ("clip_l1", pa.float64()),
-                ("fitness", pa.float64()),
-                ("return_before", pa.float64()),
-                ("return_std", pa.float64()),
-                ("length_mean", pa.float64()),
-                ("fell_fraction", pa.float64()),
-                ("diverged", pa.int64()),
-                ("env_steps", pa.int64()),
-                ("wall_s", pa.float64()),
-                ("node", pa.string()),
-                ("worker", pa.int64()),
-                ("code_version", pa.string()),
-                ("config_hash", pa.string()),
-            ]
-        ),
+        _table(
+            ("space", _S),
+            ("generation", _I),
+            ("candidate", _I),
+            ("attempt", _I),
+            ("status", _S),
+            ("error", _S),
+            ("z", _LIST),
+            ("sigma", _LIST),
+            ("nu", _LIST),
+            ("kappa", _LIST),
+            ("clip_l1", _F),
+            ("fitness", _F),
+            ("return_before", _F),
+            ("return_std", _F),
+            ("length_mean", _F),
+            ("fell_fraction", _F),
+            ("diverged", _I),
+            ("env_steps", _I),
+            ("wall_s", _F),
+            ("node", _S),
+            ("worker", _I),
+        ),  # fmt: skip
     ),
     "generations": (
         1,
-        pa.schema(
-            [
-                ("experiment", pa.string()),
-                ("run_id", pa.string()),
-                ("method", pa.string()),
-                ("terrain", pa.string()),
-                ("seed", pa.int64()),
-                ("generation", pa.int64()),
-                ("best_fitness", pa.float64()),
-                ("mean_fitness", pa.float64()),
-                ("median_fitness", pa.float64()),
-                ("sigma", pa.float64()),
-                ("mean_z", pa.list_(pa.float64())),
-                ("evaluations", pa.int64()),
-                ("failures", pa.int64()),
-                ("env_steps", pa.int64()),
-                ("wall_s", pa.float64()),
-                ("update_rule", pa.string()),
-                ("code_version", pa.string()),
-                ("config_hash", pa.string()),
-            ]
-        ),
+        _table(
+            ("generation", _I),
+            ("best_fitness", _F),
+            ("mean_fitness", _F),
+            ("median_fitness", _F),
+            ("sigma", _F),
+            ("mean_z", _LIST),
+            ("evaluations", _I),
+            ("failures", _I),
+            ("env_steps", _I),
+            ("wall_s", _F),
+            ("update_rule", _S),
+        ),  # fmt: skip
     ),
 }
 
