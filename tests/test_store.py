@@ -72,3 +72,16 @@ def test_writes_leave_no_temporary_files(tmp_path):
     for i in range(3):
         w.append([row(i)])
     assert [p.name for p in (tmp_path / "training").iterdir()] == ["part-00000.parquet"]
+
+
+def test_a_table_of_another_column_type_is_named(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    TableWriter(tmp_path, "training").append([row(0)])
+    part = tmp_path / "training" / "part-00000.parquet"
+    data = pq.read_table(part)
+    broken = data.set_column(data.schema.get_field_index("iteration"), "iteration", pa.array(["x"]))
+    pq.write_table(broken.replace_schema_metadata(data.schema.metadata), part)
+    with pytest.raises(StoreError, match="column types differ"):
+        store.load(tmp_path, "training")

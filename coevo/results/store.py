@@ -221,9 +221,16 @@ def _read_file(path: Path, table: str) -> pa.Table:
     if meta.get(_META_VERSION) != str(version).encode():
         found = meta.get(_META_VERSION, b"none").decode()
         raise StoreError(f"{path}: {table} schema version {found}, this coevo reads version {version}")
-    if data.schema.names != schema.names:
-        raise StoreError(f"{path}: columns differ from the {table} schema version {version}")
-    return data
+    missing, extra = set(schema.names) - set(data.schema.names), set(data.schema.names) - set(schema.names)
+    if missing or extra:
+        raise StoreError(
+            f"{path}: columns differ from the {table} schema version {version} "
+            f"(missing {sorted(missing)}, unexpected {sorted(extra)})"
+        )
+    try:  # the schema's column order and types, whatever order a writer used
+        return data.select(schema.names).cast(schema.with_metadata(data.schema.metadata))
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError) as err:
+        raise StoreError(f"{path}: column types differ from the {table} schema version {version} ({err})") from None
 
 
 def load(path: str | Path, table: str) -> pd.DataFrame:
