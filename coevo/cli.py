@@ -134,7 +134,14 @@ def cmd_rollout(args: argparse.Namespace) -> None:
     cfg = _config(args)
     model = load_model()
     space = make_space(cfg.design, [model.actuator(i).name for i in range(model.nu)])
-    decoded = space.decode(_parse_z(args.z, space.dim))
+    if args.design and args.z:
+        raise ConfigError("give --design FILE or --z, not both")
+    if args.design:
+        from coevo.morphology.spaces import latent_from_file
+
+        decoded = space.decode(latent_from_file(args.design, space))
+    else:
+        decoded = space.decode(_parse_z(args.z, space.dim))
     if args.steps < 1:
         raise ConfigError(f"--steps must be >= 1, got {args.steps}")
     policy = fixed_policy(args.policy, cfg.sim.num_envs, model.nu, cfg.sim.seed)
@@ -282,7 +289,8 @@ def cmd_train(args: argparse.Namespace) -> None:
 
 def cmd_eval(args: argparse.Namespace) -> None:
     """Deterministic evaluation of a checkpoint's controller on a body (default: the design policy's mean)."""
-    from coevo.rl.evaluate import design_from_file, evaluate, evaluate_in_myosuite, load_controller
+    from coevo.morphology.spaces import design_from_file
+    from coevo.rl.evaluate import evaluate, evaluate_in_myosuite, load_controller
     from coevo.sim.terrain import check_terrain
 
     if args.episodes < 1:
@@ -366,6 +374,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("rollout", cmd_rollout, "run the configured task with a design under a fixed policy (debugging)")
     _common(p)
     p.add_argument("--z", help="latent design values separated by commas (default: zeros, the unmodified body)")
+    p.add_argument("--design", help="design JSON with 'z' (learned_design.json, best_design.json)")
     p.add_argument("--steps", type=int, default=300, help="control steps (10 ms each)")
     p.add_argument("--policy", default="random", help="random | zero | a constant excitation in [0, 1]")
 

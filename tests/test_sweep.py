@@ -69,6 +69,8 @@ def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
     assert best["fitness"] == pytest.approx(cand.fitness.max())
     # The best design is a file the rest of coevo reads: eval (with the pretrained controller) and a sweep's start.
     assert main(["eval", str(run / "controller"), "--design", str(run / "best_design.json"), "--episodes", "1"]) == 0
+    rollout = ["rollout", "--design", str(run / "best_design.json"), "--steps", "3", "--set", "sim.num_envs=1"]
+    assert main([*rollout, "--set", f"design.basis={small_basis_file}"]) == 0
     assert sweep(tiny(small_basis_file, f"sweep.start={run / 'best_design.json'}", "sweep.generations=1",
                       f"sweep.controller={run / 'controller'}"), tmp_path / "again")["generations"] == 1  # fmt: skip
 

@@ -17,13 +17,16 @@ parameter box itself.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
 from coevo.config import ConfigError, option
+from coevo.errors import InputError
 from coevo.morphology.spectral import SpectralBasis
 from coevo.morphology.symmetry import SymmetryGroups
 from coevo.morphology.triad import BOUNDS, PARAMS, Clipped, DesignError, clip_triads, param_index
@@ -183,3 +186,38 @@ def make_space(cfg: DesignConfig, muscle_names: Sequence[str]) -> DesignSpace:
     if cfg.k > basis.n_groups:
         raise ConfigError(f"config key 'design.k': must be <= {basis.n_groups} (the basis's groups), got {cfg.k}")
     return spectral_space(basis, cfg.k, cfg.params, cfg.strict)
+
+
+def _design_json(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise InputError(f"design file {path}: not a readable JSON file ({err})") from None
+    if not isinstance(data, dict) or not ({"z", "triads"} & set(data)):
+        raise InputError(f"design file {path}: expected a JSON object with 'z' or 'triads'")
+    return data
+
+
+def latent_from_file(path: str | Path, space: DesignSpace) -> np.ndarray:
+    """The latent ``z`` of a design file (a run's ``learned_design.json``, a sweep's ``best_design.json``), checked."""
+    data = _design_json(path)
+    if "z" not in data:
+        raise InputError(f"design file {path}: has no 'z' (per-muscle triads are not a latent of a space)")
+    try:
+        z = np.asarray(data["z"], dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"design file {path}: 'z' is not a list of numbers") from None
+    space.decode(z)  # length and finiteness, the error naming the space
+    return z
+
+
+def design_from_file(path: str | Path, space: DesignSpace) -> np.ndarray:
+    """Per-muscle triads of a design file: its ``z`` decoded in ``space``, or its per-muscle ``triads`` (in the box)."""
+    data = _design_json(path)
+    if "z" in data:
+        return space.decode(latent_from_file(path, space)).triads
+    triads = np.asarray(data["triads"], dtype=float)
+    if triads.shape != (len(space.muscle_names), 3):
+        raise InputError(f"design file {path}: triads must be ({len(space.muscle_names)}, 3), got {triads.shape}")
+    return clip_triads(triads, space.muscle_names, strict=True).triads

@@ -9,7 +9,6 @@ rows written into its model: from the same seed it gives the same return, a cros
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -88,25 +87,6 @@ def load_controller(path: str | Path) -> Controller:
         policy.load_state_dict(data["coevo"]["design"]["policy"])
         policy.eval()
     return Controller(actor, cfg, space, policy, data["path"], int(data["iter"]))
-
-
-def design_from_file(path: str | Path, space: DesignSpace) -> np.ndarray:
-    """Per-muscle triads from a JSON file with ``z`` (e.g. a run's ``learned_design.json``) or ``triads``."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise InputError(f"--design {path}: not a readable JSON file ({err})") from None
-    if isinstance(data, dict) and "z" in data:
-        return space.decode(np.asarray(data["z"], dtype=float)).triads
-    if isinstance(data, dict) and "triads" in data:
-        triads = np.asarray(data["triads"], dtype=float)
-        if triads.shape != (len(space.muscle_names), 3):
-            raise InputError(f"--design {path}: triads must be ({len(space.muscle_names)}, 3), got {triads.shape}")
-        from coevo.morphology.triad import clip_triads
-
-        return clip_triads(triads, space.muscle_names, strict=True).triads
-    raise InputError(f"--design {path}: expected a JSON object with 'z' or 'triads'")
 
 
 def _summary(episodes: list[dict[str, float]], diverged: int) -> dict[str, Any]:

@@ -31,7 +31,7 @@ import torch
 from coevo.config import ConfigError, to_dict, write_config
 from coevo.errors import InputError
 from coevo.experiment import ExperimentConfig, method_name
-from coevo.morphology.spaces import DesignSpace
+from coevo.morphology.spaces import DesignSpace, latent_from_file
 from coevo.results.store import write_part
 from coevo.rl import checkpoint
 from coevo.rl.evaluate import build_models
@@ -97,20 +97,15 @@ def _start_z(cfg: ExperimentConfig, space: DesignSpace) -> np.ndarray:
     start = cfg.sweep.start
     if start is None:
         return np.zeros(space.dim)
-    p = Path(start)
-    if p.suffix == ".json":
-        try:
-            z = np.asarray(json.loads(p.read_text())["z"], dtype=float)
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            raise ConfigError(f"sweep.start {p}: not a design file with 'z' ({err})") from None
+    if Path(start).suffix == ".json":
+        z = latent_from_file(start, space)
     else:
         from coevo.rl.evaluate import load_controller
 
-        ctl = load_controller(p)
+        ctl = load_controller(start)
         if ctl.space.describe() != space.describe():
-            raise checkpoint.CheckpointError(f"sweep.start {p}: its design policy searched another design space")
+            raise checkpoint.CheckpointError(f"sweep.start {start}: its design policy searched another design space")
         z = ctl.default_z()
-    space.decode(z)  # length and finiteness, with the error naming the space
     return np.clip(z, space.lower, space.upper)
 
 
