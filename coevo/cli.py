@@ -434,6 +434,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as err:  # the user's input: one line; anything else is a bug and keeps its traceback
         print(f"coevo {args.command}: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"coevo {args.command}: interrupted", file=sys.stderr)
+        return 130
     return 0
 
 

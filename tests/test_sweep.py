@@ -101,12 +101,23 @@ def test_two_node_cluster_runs_candidates_on_both_nodes(small_basis_file, tmp_pa
         c.shutdown()
 
 
+def _busy_workers(root_pid):
+    """Ray workers started below ``root_pid`` (its local Ray) that are running a candidate now."""
+    found = []
+    for p in psutil.Process(root_pid).children(recursive=True):
+        try:
+            if any("CandidateWorker.evaluate_candidate" in part for part in p.cmdline()):
+                found.append(p)
+        except psutil.Error:
+            continue
+    return found
+
+
 def _kill_a_worker_mid_candidate(stop):
     while not stop.is_set():
-        for p in psutil.process_iter(["cmdline"]):
-            if any("CandidateWorker.evaluate_candidate" in part for part in (p.info["cmdline"] or [])):
-                p.send_signal(signal.SIGKILL)
-                return
+        for p in _busy_workers(os.getpid()):
+            p.send_signal(signal.SIGKILL)
+            return
         time.sleep(0.05)
 
 
@@ -165,10 +176,7 @@ def test_ctrl_c_records_the_candidates_in_flight_and_resume_completes(small_basi
     )
     try:
         deadline = time.time() + 240
-        while not any(
-            any("CandidateWorker.evaluate_candidate" in a for a in (p.info["cmdline"] or []))
-            for p in psutil.process_iter(["cmdline"])
-        ):
+        while not _busy_workers(proc.pid):
             assert proc.poll() is None and time.time() < deadline, proc.communicate()
             time.sleep(0.05)
         proc.send_signal(signal.SIGINT)  # Ctrl-C while candidates are in flight
