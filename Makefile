@@ -37,11 +37,13 @@ basis: $(STAMP)
 # The sweep: local Ray on this machine (loopback), or, with RAY_ADDRESS set, submitted to that cluster with
 # `ray job submit` (OUT must then be an absolute path the driver's node can write). make sweep CONFIG=debug is short.
 sweep: $(STAMP)
+ifneq ($(RAY_ADDRESS),)
+	@case "$(OUT)" in /*|*://*) ;; *) echo "make sweep: with RAY_ADDRESS set, OUT must be an absolute path or a URI (a relative one lands in Ray's unpacked working copy and is lost)"; exit 2;; esac
+endif
 	$(VENV)/bin/coevo basis --config $(CONFIG) --if-missing
 ifeq ($(RAY_ADDRESS),)
 	$(VENV)/bin/coevo sweep --local --config $(CONFIG) $(if $(OUT),--out $(OUT))
 else
-	@case "$(OUT)" in /*|*://*) ;; *) echo "make sweep: with RAY_ADDRESS set, OUT must be an absolute path or a URI (a relative one lands in Ray's unpacked working copy and is lost)"; exit 2;; esac
 	$(VENV)/bin/ray job submit --address "$(RAY_ADDRESS)" -- coevo sweep --config $(CONFIG) --out $(OUT)
 endif
 
