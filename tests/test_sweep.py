@@ -203,3 +203,20 @@ def test_bench_sweep_json(small_basis_file, capsys):
     assert one["workers"] == 1 and two["workers"] == 2 and one["candidates"] == two["candidates"] == 3
     assert 0 <= one["overhead_fraction"] < 1 and one["candidates_per_hour"] > 0
     assert figures["scaling_efficiency"] == pytest.approx(figures["worker_speedup"] / figures["raw_scaling"])
+
+
+def test_a_sweep_starts_from_a_train_runs_design_policy_mean(small_basis_file, tmp_path):
+    from coevo.rl.evaluate import load_controller
+    from coevo.rl.train import design_space, train
+    from coevo.search.driver import _start_z
+
+    cfg = tiny(
+        small_basis_file, "train.iterations=2", "task.max_episode_steps=10", "train.design_policy.min_episodes=1"
+    )
+    train(cfg, tmp_path / "run")
+    space = design_space(cfg)
+    z = _start_z(load("default", [*TINY, f"design.basis={small_basis_file}", f"sweep.start={tmp_path / 'run'}"]), space)
+    np.testing.assert_allclose(z, load_controller(tmp_path / "run").default_z())
+    assert np.abs(z).sum() > 0  # the design policy moved, so this is not the default z = 0
+    with pytest.raises(Exception, match="another design space"):
+        _start_z(load("direct", [*TINY, f"sweep.start={tmp_path / 'run'}"]), design_space(load("direct")))
