@@ -30,6 +30,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(VENV)/bin/coevo bench sim
 	$(VENV)/bin/coevo bench train
+	$(VENV)/bin/coevo bench sweep
 
 basis: $(STAMP)
 	$(VENV)/bin/coevo basis

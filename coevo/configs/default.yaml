@@ -83,7 +83,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     baseline_decay: 0.95
 
 sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fine-tune a shared controller
-  generations: 40      # unless env_steps is set (about an hour on 2 cores with the pretraining below)
+  generations: 40      # unless env_steps is set (~30 min on 2 cores with the pretraining below, estimated)
   env_steps: null      # budget over all candidates (fine-tuning and evaluation)
   population: 8
   sigma0: 0.3          # latent units, the same scale as train.design_policy.init_std
