@@ -81,7 +81,9 @@ class TrainConfig:
     checkpoint_every: int = option(50, "iterations between checkpoints (one is also written at the end)", ge=1)
     keep_checkpoints: int = option(3, "newest checkpoints kept in the run folder", ge=1)
     seed: int = option(0, "torch seed (policy noise, design samples, mini-batches)", ge=0)
-    learn_threads: int | None = option(None, "torch threads in the update (default: sim.threads)", ge=1)
+    learn_threads: int = option(
+        1, "torch threads in the update (2 pays only with OMP_WAIT_POLICY=ACTIVE on a machine of its own)", ge=1
+    )
     experiment: str | None = option(None, "results/<experiment>/<run>/ (default: the method name)")
     network: NetworkConfig = section(NetworkConfig)
     ppo: PPOConfig = section(PPOConfig)

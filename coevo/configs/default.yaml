@@ -49,7 +49,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
   checkpoint_every: 50
   keep_checkpoints: 3
   seed: 0
-  learn_threads: null  # torch threads in the update (null: sim.threads); rollout inference uses 1
+  learn_threads: 1     # torch threads in the update; rollout inference uses 1 (README: Training loop)
   experiment: null     # results/<experiment>/<run>/ (null: the method name, e.g. sde)
   network:
     actor_hidden: [256, 256]

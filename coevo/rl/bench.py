@@ -130,7 +130,7 @@ def _naive(cfg: ExperimentConfig, iterations: int, num_envs: int, folder: Path) 
     runner = Runner(env, rcfg, folder, record)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
-    learn_threads = cfg.train.learn_threads or cfg.sim.threads
+    learn_threads = cfg.train.learn_threads
     try:
         state["last"], state["step"] = time.perf_counter(), env.step_seconds
         with _threads_in_update(runner, learn_threads):

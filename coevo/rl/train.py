@@ -129,7 +129,7 @@ def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]
             "desired_kl": ppo.desired_kl,
             "design": {"space": to_dict(cfg.design), "policy": to_dict(t.design_policy)},
             "meta": meta,
-            "learn_threads": t.learn_threads or cfg.sim.threads,
+            "learn_threads": t.learn_threads,
         },
         "logger": "tensorboard",
         "check_for_nan": True,
