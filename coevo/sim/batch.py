@@ -166,10 +166,8 @@ class SimBatch:
             if self.hfields is not None:
                 self.hfields[i] = heights(self.terrain, self.rngs[i], *self._hfield_shape, self.fixed_terrain)
                 self._loaded[self._chunk_of[i]] = -1
-            m, d = self.model(i), self.datas[i]
-            mujoco.mj_resetDataKeyframe(m, d, keyframe)
-            mujoco.mj_forward(m, d)
-            mujoco.mj_step1(m, d)  # the first physics step's first half, at the reset state
+            mujoco.mj_resetDataKeyframe(self.model(i), self.datas[i], keyframe)
+        self.refresh(env_ids)  # the first physics step's first half, at the reset state
 
     def refresh(self, env_ids: np.ndarray) -> None:
         """Recompute the current state of ``env_ids`` after their rows changed (a forward pass and mj_step1).

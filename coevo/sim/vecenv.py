@@ -156,14 +156,8 @@ class MyoLegVecEnv(VecEnv):
             self.batch.set_designs(np.ones((len(ids), self.num_actions, 3)), ids)
             self.batch.reset(ids, self.task_cfg.reset_keyframe)
             s0, _ = self.task.observe(self.batch.gather(ids), np.zeros(len(ids)))
-            triads = np.asarray(self.design_source.next_designs(ids, s0), dtype=float)
-            if triads.shape != (len(ids), self.num_actions, 3):
-                raise ValueError(
-                    f"design source gave shape {triads.shape}, expected ({len(ids)}, {self.num_actions}, 3)"
-                )
-            clip_triads(triads, self.muscle_names, strict=True)
-            self._next_designs[ids] = triads
-            self.batch.set_designs(triads, ids)
+            self.set_designs(self.design_source.next_designs(ids, s0), ids)  # checks shape and box
+            self.batch.set_designs(self._next_designs[ids], ids)
             self.batch.refresh(ids)
         # The body changes only here, so its observation is computed only here.
         self._design_obs = torch.as_tensor(
