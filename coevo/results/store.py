@@ -10,7 +10,6 @@ corrupted or foreign file instead of skipping it.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from coevo.atomic import replace_atomically
 from coevo.errors import InputError
 
 ROWS_PER_FILE = 1000
@@ -146,11 +146,8 @@ class TableWriter:
 
     def append(self, rows: Iterable[Mapping[str, Any]]) -> None:
         """Add rows (every schema column, nothing else) and rewrite the newest part atomically."""
-        names = set(self.schema.names)
         for row in rows:
-            if set(row) != names:
-                missing, extra = names - set(row), set(row) - names
-                raise ValueError(f"{self.table} row: missing {sorted(missing)}, unexpected {sorted(extra)}")
+            _check_row(self.table, self.schema, row)
             self._rows.append(dict(row))
             if len(self._rows) == ROWS_PER_FILE:
                 self._write()
@@ -189,10 +186,8 @@ def write_part(run_dir: str | Path, table: str, name: str, rows: list[Mapping[st
     rows instead of duplicating them.
     """
     version, schema = _schema(table)
-    names = set(schema.names)
     for row in rows:
-        if set(row) != names:
-            raise ValueError(f"{table} row: missing {sorted(names - set(row))}, unexpected {sorted(set(row) - names)}")
+        _check_row(table, schema, row)
     folder = Path(run_dir) / table
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.parquet"
@@ -200,12 +195,16 @@ def write_part(run_dir: str | Path, table: str, name: str, rows: list[Mapping[st
     return path
 
 
+def _check_row(table: str, schema: pa.Schema, row: Mapping[str, Any]) -> None:
+    names = set(schema.names)
+    if set(row) != names:
+        raise ValueError(f"{table} row: missing {sorted(names - set(row))}, unexpected {sorted(set(row) - names)}")
+
+
 def _write_atomic(path: Path, rows: list[dict[str, Any]], schema: pa.Schema, table: str, version: int) -> None:
     meta = {_META_TABLE: table.encode(), _META_VERSION: str(version).encode()}
     arrow = pa.Table.from_pylist(rows, schema=schema.with_metadata(meta))
-    tmp = path.with_name(f".{path.name}.tmp")
-    pq.write_table(arrow, tmp)
-    os.replace(tmp, path)
+    replace_atomically(path, lambda tmp: pq.write_table(arrow, tmp))
 
 
 def _read_file(path: Path, table: str) -> pa.Table:

@@ -23,6 +23,7 @@ from rsl_rl.env import VecEnv  # noqa: E402
 from rsl_rl.runners import OnPolicyRunner  # noqa: E402
 from rsl_rl.utils.logger import Logger  # noqa: E402
 
+from coevo.atomic import replace_atomically  # noqa: E402
 from coevo.rl.algorithm import DesignPPO  # noqa: E402
 
 
@@ -110,10 +111,7 @@ class Runner(OnPolicyRunner):
 
     def save(self, path: str, infos: dict | None = None) -> None:
         """rsl-rl's save into a dot-named temporary file, renamed over ``path`` when complete."""
-        target = Path(path)
-        tmp = target.with_name(f".{target.name}.tmp")
-        super().save(str(tmp), infos)
-        os.replace(tmp, target)
+        replace_atomically(path, lambda tmp: super(Runner, self).save(str(tmp), infos))
 
     def load(
         self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None

@@ -28,6 +28,7 @@ from typing import Any, TextIO
 import numpy as np
 import torch
 
+from coevo.atomic import replace_atomically
 from coevo.config import ConfigError, to_dict, write_config
 from coevo.errors import InputError
 from coevo.experiment import ExperimentConfig, method_name
@@ -130,9 +131,7 @@ def _save_state(run_dir: Path, state: _State) -> None:
         "wall_s": state.wall_s,
         "best": json.dumps(state.best),
     }
-    tmp = run_dir / f".{STATE}.tmp"
-    torch.save(blob, tmp)
-    os.replace(tmp, run_dir / STATE)
+    replace_atomically(run_dir / STATE, lambda tmp: torch.save(blob, tmp))
 
 
 def _load_state(run_dir: Path) -> _State:
@@ -311,8 +310,8 @@ def sweep(
             }
             write_part(run_dir, "generations", f"gen-{g:05d}", [gen_row])
             if state.best is not None:
-                (run_dir / ".best_design.json.tmp").write_text(json.dumps(state.best, indent=1) + "\n")
-                os.replace(run_dir / ".best_design.json.tmp", run_dir / "best_design.json")
+                text = json.dumps(state.best, indent=1) + "\n"
+                replace_atomically(run_dir / "best_design.json", lambda tmp, text=text: tmp.write_text(text))
             state.generation = g + 1
             _save_state(run_dir, state)
             session_gens += 1
