@@ -143,6 +143,22 @@ class DesignSpace:
         delta = (per_group - 1.0).reshape(triads.shape[:-2] + (-1,))
         return delta @ self.basis  # B has orthonormal columns
 
+    def summary(self, z: np.ndarray) -> dict[str, object]:
+        """One design for files and ``--json``: z, how much decoding clipped, and (σ, ν, κ) per muscle group."""
+        decoded = self.decode(z)
+        triads = decoded.triads[self.groups.representatives]
+        return {
+            "space": self.name,
+            "dim": self.dim,
+            "z": np.asarray(z, dtype=float).tolist(),
+            "clip_l1": float(decoded.clip_l1),
+            "clip_max": float(decoded.clip_max),
+            "groups": {
+                g: dict(zip(PARAMS, map(float, t), strict=True))
+                for g, t in zip(self.groups.group_names, triads, strict=True)
+            },
+        }
+
     def describe(self) -> dict[str, object]:
         """Summary for tables and ``--json``."""
         return {

@@ -258,27 +258,12 @@ class _Recorder:
 
 
 def learned_design(alg: Any) -> dict[str, Any]:
-    """The design policy's mean z, its triad per muscle group and how much was clipped.
+    """The design policy's mean z and std, its triad per muscle group and how much was clipped.
 
     For a 0-D space (``fixed``) this is the unmodified body.
     """
-    space: DesignSpace = alg.space
-    z = alg.design_summary()["mean"]
-    decoded = space.decode(z)
-    groups = space.groups
-    triads = decoded.triads[groups.representatives]
-    return {
-        "space": space.name,
-        "dim": space.dim,
-        "z": z.tolist(),
-        "std": alg.design_summary()["std"].tolist(),
-        "clip_l1": float(decoded.clip_l1),
-        "clip_max": float(decoded.clip_max),
-        "groups": {
-            g: dict(zip(("sigma", "nu", "kappa"), map(float, t), strict=True))
-            for g, t in zip(groups.group_names, triads, strict=True)
-        },  # fmt: skip
-    }
+    design = alg.design_summary()
+    return {**alg.space.summary(design["mean"]), "std": design["std"].tolist()}
 
 
 def train(

@@ -29,14 +29,14 @@ import numpy as np
 import torch
 
 from coevo.atomic import replace_atomically
-from coevo.config import ConfigError, to_dict, write_config
+from coevo.config import ConfigError, from_dict, to_dict, write_config
 from coevo.errors import InputError
-from coevo.experiment import ExperimentConfig, method_name
+from coevo.experiment import ExperimentConfig, NetworkConfig, method_name
 from coevo.morphology.spaces import DesignSpace, latent_from_file
 from coevo.results.store import write_part
 from coevo.rl import checkpoint
 from coevo.rl.evaluate import build_models
-from coevo.rl.train import code_version, config_hash, design_space, train
+from coevo.rl.train import code_version, config_hash, design_space, run_meta, train
 from coevo.search import cluster
 from coevo.search.worker import CandidateWorker, Weights, to_numpy
 
@@ -74,16 +74,11 @@ def _controller(cfg: ExperimentConfig, run_dir: Path, stream: TextIO | None) -> 
         return cfg, to_numpy(actor, critic), "random"
     data = checkpoint.read(path)
     meta = data["coevo"]["meta"]
-    from coevo.rl.train import run_meta
-
     ours = run_meta(cfg, design_space(cfg))
     if meta.get("obs_layout") != ours["obs_layout"]:
         raise checkpoint.CheckpointError(f"{data['path']}: made for another observation layout than this sweep's")
     # The sweep's workers build the controller's own networks.
     net = meta["config"]["train"]["network"]
-    from coevo.config import from_dict
-    from coevo.experiment import NetworkConfig
-
     cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, network=from_dict(NetworkConfig, net)))
     actor, critic = build_models(cfg)
     try:
@@ -359,21 +354,7 @@ def _total_generations(cfg: ExperimentConfig, state: _State) -> int:
 
 
 def _best_design(space: DesignSpace, z: np.ndarray, fitness: float, generation: int, index: int) -> dict[str, Any]:
-    decoded = space.decode(z)
-    triads = decoded.triads[space.groups.representatives]
-    return {
-        "space": space.name,
-        "dim": space.dim,
-        "z": np.asarray(z, dtype=float).tolist(),
-        "fitness": float(fitness),
-        "generation": generation,
-        "candidate": index,
-        "clip_l1": float(decoded.clip_l1),
-        "groups": {
-            g: dict(zip(("sigma", "nu", "kappa"), map(float, t), strict=True))
-            for g, t in zip(space.groups.group_names, triads, strict=True)
-        },  # fmt: skip
-    }
+    return {**space.summary(z), "fitness": float(fitness), "generation": generation, "candidate": index}
 
 
 def _candidate_row(fixed: dict[str, Any], space: DesignSpace, g: int, i: int, z: np.ndarray, r: dict) -> dict:
