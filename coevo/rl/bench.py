@@ -104,8 +104,9 @@ def _coevo_train(cfg: ExperimentConfig, iterations: int, folder: Path) -> dict[s
     # One warm-up iteration (first-touch allocations, normaliser start), then ``iterations`` measured.
     cfg = _with(cfg, iterations=iterations + 1, checkpoint_every=10**6)
     train(cfg, folder, stream=None)
-    rows = load_table(folder, "training").iloc[1:]
-    steps = int(rows["env_steps"].iloc[-1] - load_table(folder, "training")["env_steps"].iloc[0])
+    table = load_table(folder, "training")
+    rows = table.iloc[1:]
+    steps = int(rows["env_steps"].iloc[-1] - table["env_steps"].iloc[0])
     return _split(rows.step_s.sum(), rows.inference_s.sum(), rows.learn_s.sum(), rows.iteration_s.sum(), steps)
 
 

@@ -136,10 +136,15 @@ def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]
     }
 
 
-def default_run_dir(cfg: ExperimentConfig, root: str | Path = "results") -> Path:
-    """``results/<experiment>/<terrain>-seed<seed>-<UTC time>/``."""
+def stamped_run_dir(root: str | Path, experiment: str, terrain: str, seed: int) -> Path:
+    """``<root>/<experiment>/<terrain>-seed<seed>-<UTC time>/``: where a new train run or sweep goes."""
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
-    return Path(root) / (cfg.train.experiment or method_name(cfg)) / f"{cfg.terrain}-seed{cfg.train.seed}-{stamp}"
+    return Path(root) / experiment / f"{terrain}-seed{seed}-{stamp}"
+
+
+def default_run_dir(cfg: ExperimentConfig, root: str | Path = "results") -> Path:
+    """``results/<experiment>/<terrain>-seed<seed>-<UTC time>/`` (experiment: ``train.experiment`` or the method)."""
+    return stamped_run_dir(root, cfg.train.experiment or method_name(cfg), cfg.terrain, cfg.train.seed)
 
 
 def resume_config(run_dir: str | Path, overrides: Iterable[str] = ()) -> ExperimentConfig:

@@ -36,7 +36,7 @@ from coevo.morphology.spaces import DesignSpace, latent_from_file
 from coevo.results.store import write_part
 from coevo.rl import checkpoint
 from coevo.rl.evaluate import build_models
-from coevo.rl.train import code_version, config_hash, design_space, run_meta, train
+from coevo.rl.train import code_version, config_hash, design_space, run_meta, stamped_run_dir, train
 from coevo.search import cluster
 from coevo.search.worker import CandidateWorker, Weights, to_numpy
 
@@ -47,9 +47,7 @@ STATE_FORMAT = 1
 
 def default_run_dir(cfg: ExperimentConfig, root: str | Path = "results") -> Path:
     """``results/<experiment>/<terrain>-seed<seed>-<UTC time>/`` (experiment: ``sweep-<method>``)."""
-    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
-    name = cfg.sweep.experiment or f"sweep-{method_name(cfg)}"
-    return Path(root) / name / f"{cfg.terrain}-seed{cfg.sweep.seed}-{stamp}"
+    return stamped_run_dir(root, cfg.sweep.experiment or f"sweep-{method_name(cfg)}", cfg.terrain, cfg.sweep.seed)
 
 
 # -- starting points ---------------------------------------------------------------------------------------------
@@ -245,9 +243,7 @@ def sweep(
                             futures[workers[w].pid.remote()] = (_PING, w)
                         continue
                     try:
-                        done[i] = {**ray.get(ready[0]), "status": "ok", "error": "", "attempt": tries[i]}
-                        if done[i]["diverged"]:
-                            done[i]["status"] = "diverged"
+                        done[i] = _succeeded(ray.get(ready[0]), tries[i])
                         idle.append(w)
                     except RayError as err:
                         if isinstance(err, RayActorError):
@@ -257,7 +253,7 @@ def sweep(
                         if tries[i] < sw.attempts:
                             pending.appendleft(i)
                         else:
-                            done[i] = {"status": "failed", "error": str(err).splitlines()[0][:500], "attempt": tries[i]}
+                            done[i] = _failed(err, tries[i])
             except KeyboardInterrupt:
                 interrupted = True
                 # Record what is in flight, then stop: the generation is redone on --resume, replacing these rows.
@@ -265,9 +261,9 @@ def sweep(
                     if i == _PING:
                         continue
                     try:
-                        done[i] = {**ray.get(f), "status": "ok", "error": "", "attempt": tries[i]}
+                        done[i] = _succeeded(ray.get(f), tries[i])
                     except RayError as err:
-                        done[i] = {"status": "failed", "error": str(err).splitlines()[0][:500], "attempt": tries[i]}
+                        done[i] = _failed(err, tries[i])
             rows = [_candidate_row(fixed_cols, space, g, i, zs[i], done[i]) for i in sorted(done)]
             write_part(run_dir, "candidates", f"gen-{g:05d}", rows)
             if interrupted:
@@ -337,6 +333,14 @@ def sweep(
         "controller": controller_from,
         "best": state.best,
     }
+
+
+def _succeeded(result: dict[str, Any], attempt: int) -> dict[str, Any]:
+    return {**result, "status": "diverged" if result["diverged"] else "ok", "error": "", "attempt": attempt}
+
+
+def _failed(err: Exception, attempt: int) -> dict[str, Any]:
+    return {"status": "failed", "error": str(err).splitlines()[0][:500], "attempt": attempt}
 
 
 def _done(cfg: ExperimentConfig, state: _State) -> bool:
