@@ -253,8 +253,13 @@ def cmd_bench(args: argparse.Namespace) -> None:
     _emit(args, figures, text)
 
 
-def _run_folder(args: argparse.Namespace, default: Callable[[ExperimentConfig], Path]) -> tuple[ExperimentConfig, Path]:
-    """The config and folder of a run: ``--resume DIR`` (its own config) or ``--config/--set`` with ``--out``."""
+def _run_folder(
+    args: argparse.Namespace, default: Callable[[ExperimentConfig], Path]
+) -> tuple[ExperimentConfig, str | Path]:
+    """The config and folder of a run: ``--resume DIR`` (its own config) or ``--config/--set`` with ``--out``.
+
+    The folder stays as given (a path or a URI such as ``s3://bucket/prefix``); the verb's layer resolves it.
+    """
     if args.resume:
         from coevo.rl.train import resume_config
 
@@ -262,9 +267,9 @@ def _run_folder(args: argparse.Namespace, default: Callable[[ExperimentConfig], 
             raise ConfigError(
                 f"--resume DIR continues that {args.command} with its own config: drop --config and --out"
             )
-        return resume_config(args.resume, args.set or ()), Path(args.resume)
+        return resume_config(args.resume, args.set or ()), args.resume
     cfg = _config(args)
-    return cfg, Path(args.out) if args.out else default(cfg)
+    return cfg, args.out if args.out else default(cfg)
 
 
 def cmd_train(args: argparse.Namespace) -> None:

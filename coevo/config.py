@@ -17,6 +17,7 @@ from typing import Any, Literal, TypeVar
 import yaml
 
 from coevo.errors import InputError
+from coevo.location import Location
 
 T = TypeVar("T")
 
@@ -171,7 +172,7 @@ def _set_dotted(tree: dict[str, Any], dotted: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
-def load_config(cls: type[T], path: str | Path | None = None, overrides: Iterable[str] = ()) -> T:
+def load_config(cls: type[T], path: str | Path | Location | None = None, overrides: Iterable[str] = ()) -> T:
     """Load ``cls`` from a YAML file (or its defaults) and apply ``key=value`` overrides.
 
     Override values are parsed as YAML, so ``basis.samples=2000`` sets an integer and
@@ -179,7 +180,7 @@ def load_config(cls: type[T], path: str | Path | None = None, overrides: Iterabl
     """
     tree: dict[str, Any] = {}
     if path is not None:
-        path = Path(path)
+        path = Location.of(path)
         if not path.is_file():
             raise ConfigError(f"config file not found: {path}")
         try:
@@ -201,12 +202,9 @@ def load_config(cls: type[T], path: str | Path | None = None, overrides: Iterabl
     return from_dict(cls, tree)
 
 
-def write_config(obj: Any, path: str | Path) -> Path:
-    """Write the effective config next to an output so the run can be reproduced from its folder."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml.safe_dump(to_dict(obj), sort_keys=False))
-    return path
+def write_config(obj: Any, path: str | Path | Location) -> Location:
+    """Write the effective config next to an output (a path or URI) so the run can be reproduced from its folder."""
+    return Location.of(path).write_text(yaml.safe_dump(to_dict(obj), sort_keys=False))
 
 
 def section(cls: type[T]) -> T:

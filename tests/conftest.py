@@ -25,6 +25,13 @@ def scratch() -> Path:
     return _SCRATCH
 
 
+@pytest.fixture(autouse=True)
+def ray_token(scratch, monkeypatch):
+    # Ray's token file goes to the tests' folder, never the user's ~/.ray; one per session, as Ray caches it.
+    monkeypatch.setenv("RAY_AUTH_TOKEN_PATH", str(scratch / "ray" / "auth_token"))
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+
+
 @pytest.fixture
 def model():
     """A fresh copy of the real MyoLeg model."""

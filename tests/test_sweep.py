@@ -38,13 +38,6 @@ TINY = [
 ]
 
 
-@pytest.fixture(autouse=True)
-def ray_token(scratch, monkeypatch):
-    # Ray's token file goes to the tests' folder, never the user's ~/.ray; one per session, as Ray caches it.
-    monkeypatch.setenv("RAY_AUTH_TOKEN_PATH", str(scratch / "ray" / "auth_token"))
-    monkeypatch.delenv("RAY_ADDRESS", raising=False)
-
-
 def tiny(basis, *more):
     return load("default", [*TINY, f"design.basis={basis}", *more])
 

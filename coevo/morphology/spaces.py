@@ -27,6 +27,7 @@ import numpy as np
 
 from coevo.config import ConfigError, option
 from coevo.errors import InputError
+from coevo.location import Location
 from coevo.morphology.spectral import SpectralBasis
 from coevo.morphology.symmetry import SymmetryGroups
 from coevo.morphology.triad import BOUNDS, PARAMS, Clipped, DesignError, clip_triads, param_index
@@ -205,10 +206,11 @@ def make_space(cfg: DesignConfig, muscle_names: Sequence[str]) -> DesignSpace:
 
 
 def _design_json(path: str | Path) -> dict:
-    path = Path(path)
     try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
+        data = json.loads(Location.of(path).read_text())
+    except InputError as err:
+        raise InputError(f"design file {err}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise InputError(f"design file {path}: not a readable JSON file ({err})") from None
     if not isinstance(data, dict) or not ({"z", "triads"} & set(data)):
         raise InputError(f"design file {path}: expected a JSON object with 'z' or 'triads'")

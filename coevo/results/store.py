@@ -1,11 +1,12 @@
 """The results store: Parquet tables under a run folder, readable with plain pandas/pyarrow and validated on load.
 
+A run folder is a local path or a pyarrow filesystem URI (``s3://bucket/prefix/run``; :mod:`coevo.location`).
 Layout: ``<run>/<table>/part-NNNNN.parquet``, each file holding up to :data:`ROWS_PER_FILE` rows in order, so a
-10 000-iteration run writes 10 files, not 10 000. Appending rewrites only the newest part, atomically: the rows go
-to a dot-named temporary file that is then renamed over the part (readers such as ``pyarrow.dataset`` and
-``pandas.read_parquet`` ignore names starting with ``.``, and never see a half-written part). Each file carries
-its table name and schema version in its Parquet metadata; :func:`load` checks both and the columns, and names a
-corrupted or foreign file instead of skipping it.
+10 000-iteration run writes 10 files, not 10 000. Appending rewrites only the newest part, atomically: the rows go to a
+dot-named temporary file that is then renamed over the part, or in one PUT on object storage (readers such as
+``pyarrow.dataset`` and ``pandas.read_parquet`` ignore names starting with ``.``, and never see a half-written
+part). Each file carries its table name and schema version in its Parquet metadata; :func:`load` checks both and the
+columns, and names a corrupted or foreign file instead of skipping it.
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from coevo.atomic import replace_atomically
 from coevo.errors import InputError
+from coevo.location import Location
 
 ROWS_PER_FILE = 1000
 _META_TABLE = b"coevo.table"
@@ -131,12 +132,12 @@ def _schema(table: str) -> tuple[int, pa.Schema]:
 class TableWriter:
     """Appends rows to one table of one run folder (see the module docstring for the layout)."""
 
-    def __init__(self, run_dir: str | Path, table: str) -> None:
+    def __init__(self, run_dir: str | Path | Location, table: str) -> None:
         self.version, self.schema = _schema(table)
         self.table = table
-        self.folder = Path(run_dir) / table
-        self.folder.mkdir(parents=True, exist_ok=True)
-        parts = sorted(self.folder.glob("part-*.parquet"))
+        self.folder = Location.of(run_dir) / table
+        self.folder.mkdir()
+        parts = self.folder.files("part-*.parquet")
         self._part = len(parts) - 1 if parts else 0
         self._rows: list[dict[str, Any]] = []
         if parts:
@@ -158,7 +159,7 @@ class TableWriter:
     def truncate(self, column: str, keep_upto: int) -> int:
         """Drop rows whose ``column`` exceeds ``keep_upto`` (a resumed run redoes them); returns how many went."""
         dropped = 0
-        for path in sorted(self.folder.glob("part-*.parquet"), reverse=True):
+        for path in reversed(self.folder.files("part-*.parquet")):
             rows = _read_file(path, self.table).to_pylist()
             kept = [r for r in rows if r[column] <= keep_upto]
             dropped += len(rows) - len(kept)
@@ -167,8 +168,8 @@ class TableWriter:
             if kept:
                 _write_atomic(path, kept, self.schema, self.table, self.version)
             else:
-                path.unlink()
-        parts = sorted(self.folder.glob("part-*.parquet"))
+                path.delete()
+        parts = self.folder.files("part-*.parquet")
         self._part = len(parts) - 1 if parts else 0
         self._rows = _read_file(parts[-1], self.table).to_pylist() if parts else []
         if len(self._rows) >= ROWS_PER_FILE:
@@ -179,7 +180,7 @@ class TableWriter:
         _write_atomic(self.folder / f"part-{self._part:05d}.parquet", self._rows, self.schema, self.table, self.version)
 
 
-def write_part(run_dir: str | Path, table: str, name: str, rows: list[Mapping[str, Any]]) -> Path:
+def write_part(run_dir: str | Path | Location, table: str, name: str, rows: list[Mapping[str, Any]]) -> Location:
     """Write ``rows`` as ``<run>/<table>/<name>.parquet`` atomically, replacing a file of that name.
 
     A fixed name per unit of work (``gen-00003`` for a sweep generation) makes a retried or resumed unit replace its
@@ -188,9 +189,7 @@ def write_part(run_dir: str | Path, table: str, name: str, rows: list[Mapping[st
     version, schema = _schema(table)
     for row in rows:
         _check_row(table, schema, row)
-    folder = Path(run_dir) / table
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{name}.parquet"
+    path = Location.of(run_dir) / table / f"{name}.parquet"
     _write_atomic(path, [dict(r) for r in rows], schema, table, version)
     return path
 
@@ -201,16 +200,18 @@ def _check_row(table: str, schema: pa.Schema, row: Mapping[str, Any]) -> None:
         raise ValueError(f"{table} row: missing {sorted(names - set(row))}, unexpected {sorted(set(row) - names)}")
 
 
-def _write_atomic(path: Path, rows: list[dict[str, Any]], schema: pa.Schema, table: str, version: int) -> None:
+def _write_atomic(path: Location, rows: list[dict[str, Any]], schema: pa.Schema, table: str, version: int) -> None:
     meta = {_META_TABLE: table.encode(), _META_VERSION: str(version).encode()}
     arrow = pa.Table.from_pylist(rows, schema=schema.with_metadata(meta))
-    replace_atomically(path, lambda tmp: pq.write_table(arrow, tmp))
+    sink = pa.BufferOutputStream()
+    pq.write_table(arrow, sink)
+    path.write_bytes(sink.getvalue().to_pybytes())
 
 
-def _read_file(path: Path, table: str) -> pa.Table:
+def _read_file(path: Location, table: str) -> pa.Table:
     version, schema = _schema(table)
     try:
-        data = pq.read_table(path)
+        data = pq.read_table(pa.BufferReader(path.read_bytes()))
     except Exception as err:  # pyarrow raises several types for a damaged file
         raise StoreError(f"{path}: not a readable Parquet file ({err})") from None
     meta = data.schema.metadata or {}
@@ -232,18 +233,17 @@ def _read_file(path: Path, table: str) -> pa.Table:
         raise StoreError(f"{path}: column types differ from the {table} schema version {version} ({err})") from None
 
 
-def load(path: str | Path, table: str) -> pd.DataFrame:
+def load(path: str | Path | Location, table: str) -> pd.DataFrame:
     """Every ``table`` row under ``path`` (a run folder, an experiment folder or a results root), validated.
 
-    Runs are concatenated in path order; an empty result is an error naming what was looked for.
+    ``path`` may be a pyarrow filesystem URI (``s3://bucket/prefix``). Runs are concatenated in path order; an empty
+    result is an error naming what was looked for.
     """
     _schema(table)
-    root = Path(path)
+    root = Location.of(path)
     if not root.exists():
         raise StoreError(f"{root}: no such folder")
-    files = sorted(
-        p for p in root.rglob(f"{table}/*.parquet") if not any(s.startswith(".") for s in p.relative_to(root).parts)
-    )
+    files = root.files(f"{table}/*.parquet")
     if not files:
         raise StoreError(f"{root}: no {table!r} table found (expected <run>/{table}/*.parquet)")
     return pa.concat_tables([_read_file(f, table) for f in files]).to_pandas()

@@ -23,7 +23,7 @@ from rsl_rl.env import VecEnv  # noqa: E402
 from rsl_rl.runners import OnPolicyRunner  # noqa: E402
 from rsl_rl.utils.logger import Logger  # noqa: E402
 
-from coevo.atomic import replace_atomically  # noqa: E402
+from coevo.location import replace_atomically  # noqa: E402
 from coevo.rl.algorithm import DesignPPO  # noqa: E402
 
 

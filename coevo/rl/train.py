@@ -25,6 +25,7 @@ import yaml
 from coevo import __version__
 from coevo.config import ConfigError, load_config, to_dict, write_config
 from coevo.experiment import ExperimentConfig, make_env, method_name
+from coevo.location import Location, is_uri
 from coevo.morphology.spaces import DesignSpace, make_space
 from coevo.results.store import REWARD_TERMS, TableWriter
 from coevo.rl import checkpoint
@@ -149,9 +150,9 @@ def default_run_dir(cfg: ExperimentConfig, root: str | Path = "results") -> Path
 
 def resume_config(run_dir: str | Path, overrides: Iterable[str] = ()) -> ExperimentConfig:
     """A run's own config, with only its budget and checkpoint keys open to ``overrides``."""
-    path = Path(run_dir) / "config.yaml"
+    path = Location.of(run_dir) / "config.yaml"
     if not path.is_file():
-        raise ConfigError(f"--resume {run_dir}: no config.yaml there (not a coevo train run folder)")
+        raise ConfigError(f"--resume {run_dir}: no config.yaml there (not a coevo run folder)")
     stored = load_config(ExperimentConfig, path)
     cfg = load_config(ExperimentConfig, path, overrides)
     changed = [k for k, v in _flat(to_dict(cfg)).items() if _flat(to_dict(stored))[k] != v]
@@ -276,8 +277,11 @@ def train(
 ) -> dict[str, Any]:
     """Train (or, with ``resume``, continue) the run in ``run_dir``; return its summary and learned design.
 
-    One progress line per iteration goes to ``stream`` (none by default; the CLI passes stderr).
+    One progress line per iteration goes to ``stream`` (none by default; the CLI passes stderr). ``run_dir`` is a
+    local folder: rsl-rl writes its checkpoints and TensorBoard files there (a sweep may write to a URI).
     """
+    if is_uri(run_dir):
+        raise ConfigError(f"coevo train --out {run_dir}: training writes to a local folder, not a URI")
     run_dir = Path(run_dir)
     space = design_space(cfg)  # basis and space errors before any work
     meta = run_meta(cfg, space)

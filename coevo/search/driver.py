@@ -16,10 +16,12 @@ generation's worst fitness minus 1, never NaN or −inf, which cma 4.5 would tur
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import math
 import os
 import pickle
+import tempfile
 import time
 from collections import deque
 from pathlib import Path
@@ -28,10 +30,10 @@ from typing import Any, TextIO
 import numpy as np
 import torch
 
-from coevo.atomic import replace_atomically
 from coevo.config import ConfigError, from_dict, to_dict, write_config
 from coevo.errors import InputError
 from coevo.experiment import ExperimentConfig, NetworkConfig, method_name
+from coevo.location import Location
 from coevo.morphology.spaces import DesignSpace, latent_from_file
 from coevo.results.store import write_part
 from coevo.rl import checkpoint
@@ -51,12 +53,19 @@ def default_run_dir(cfg: ExperimentConfig, root: str | Path = "results") -> Path
 
 
 # -- starting points ---------------------------------------------------------------------------------------------
-def _controller(cfg: ExperimentConfig, run_dir: Path, stream: TextIO | None) -> tuple[ExperimentConfig, Weights, str]:
+def _controller(
+    cfg: ExperimentConfig, run_dir: Location, stream: TextIO | None
+) -> tuple[ExperimentConfig, Weights, str]:
     """The shared controller's weights, and the config with the controller's networks."""
     sw = cfg.sweep
     path = sw.controller
     if path is None and sw.pretrain_iterations:
-        out = run_dir / "controller"
+        # rsl-rl trains into a local folder: on object storage the controller run is staged on this node's disk
+        # (what an earlier, interrupted driver stored is fetched first) and stored back when it is complete.
+        stored = run_dir / "controller"
+        out = stored.local or Path(tempfile.mkdtemp(prefix="coevo-controller-"))
+        if stored.local is None:
+            stored.copy_to(Location.of(out))
         if not checkpoint.checkpoints(out):
             if stream:
                 stream.write(
@@ -65,6 +74,8 @@ def _controller(cfg: ExperimentConfig, run_dir: Path, stream: TextIO | None) -> 
             pre = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, iterations=sw.pretrain_iterations,
                                                                      env_steps=None))  # fmt: skip
             train(pre, out, resume=(out / "config.yaml").exists(), stream=stream)
+            if stored.local is None:
+                Location.of(out).copy_to(stored)
         path = str(out)
     if path is None:
         torch.manual_seed(sw.seed)
@@ -114,7 +125,7 @@ class _State:
     best: dict[str, Any] | None
 
 
-def _save_state(run_dir: Path, state: _State) -> None:
+def _save_state(run_dir: Location, state: _State) -> None:
     blob = {
         "format": STATE_FORMAT,
         "generation": state.generation,
@@ -124,15 +135,17 @@ def _save_state(run_dir: Path, state: _State) -> None:
         "wall_s": state.wall_s,
         "best": json.dumps(state.best),
     }
-    replace_atomically(run_dir / STATE, lambda tmp: torch.save(blob, tmp))
+    buf = io.BytesIO()
+    torch.save(blob, buf)
+    (run_dir / STATE).write_bytes(buf.getvalue())
 
 
-def _load_state(run_dir: Path) -> _State:
+def _load_state(run_dir: Location) -> _State:
     path = run_dir / STATE
     if not path.is_file():
         raise InputError(f"--resume {run_dir}: no {STATE} (no generation completed yet, or not a sweep folder)")
     try:
-        blob = torch.load(path, weights_only=True)
+        blob = torch.load(io.BytesIO(path.read_bytes()), weights_only=True)
         es = pickle.loads(blob["cma"].numpy().tobytes()) if blob["cma"] is not None else None
     except Exception as err:  # torch and pickle raise several types for a damaged file
         raise InputError(f"{path}: truncated or corrupted sweep state ({type(err).__name__}: {err})") from None
@@ -179,16 +192,16 @@ def _update(rule: str, weights: Weights, results: list[tuple[float, Weights]]) -
 
 def sweep(
     cfg: ExperimentConfig,
-    run_dir: str | Path,
+    run_dir: str | Path | Location,
     resume: bool = False,
     stream: TextIO | None = None,
     address: str | None = None,
 ) -> dict[str, Any]:
-    """Run (or continue) the sweep of ``cfg`` in ``run_dir``; returns its summary and best design."""
+    """Run (or continue) the sweep of ``cfg`` in ``run_dir`` (a path or URI); returns its summary and best design."""
     import ray
     from ray.exceptions import RayActorError, RayError
 
-    run_dir = Path(run_dir)
+    run_dir = Location.of(run_dir)
     space = design_space(cfg)
     method = method_name(cfg)
     if not resume and (run_dir / STATE).exists():
@@ -199,7 +212,7 @@ def sweep(
     state = _load_state(run_dir) if resume and (run_dir / STATE).exists() else None
     if resume and state is None and not (run_dir / "config.yaml").is_file():
         raise InputError(f"--resume {run_dir}: not a sweep folder (no {STATE}, no config.yaml)")
-    run_dir.mkdir(parents=True, exist_ok=True)
+    run_dir.mkdir()
     write_config(cfg, run_dir / "config.yaml")
     cfg, weights, controller_from = _controller(cfg, run_dir, stream)
     if state is None:
@@ -301,8 +314,7 @@ def sweep(
             }
             write_part(run_dir, "generations", f"gen-{g:05d}", [gen_row])
             if state.best is not None:
-                text = json.dumps(state.best, indent=1) + "\n"
-                replace_atomically(run_dir / "best_design.json", lambda tmp, text=text: tmp.write_text(text))
+                (run_dir / "best_design.json").write_text(json.dumps(state.best, indent=1) + "\n")
             state.generation = g + 1
             _save_state(run_dir, state)
             session_gens += 1

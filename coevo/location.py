@@ -1,0 +1,157 @@
+"""Where outputs live: a local folder or a pyarrow filesystem URI (``s3://bucket/prefix``).
+
+Files are written so that readers never see half of one. On a local disk a file is written to a dot-named temporary
+file beside it and renamed over the target (pyarrow and pandas skip dot-named files, and a crash leaves at most a
+stray dot-file). On object storage a file is one PUT, which appears whole or not at all. Either way a fixed name per
+unit of work makes a redone unit replace its file. S3 takes its endpoint and credentials from the usual AWS
+variables (``AWS_ENDPOINT_URL``, ``AWS_ACCESS_KEY_ID``, ``AWS_SECRET_ACCESS_KEY``, ``AWS_DEFAULT_REGION``) or the
+URI's query (``?endpoint_override=…``).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+from coevo.errors import InputError
+
+_SCHEME = re.compile(r"^[a-zA-Z][a-zA-Z0-9+.-]*://")
+
+
+def replace_atomically(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """Call ``write(tmp)`` on ``.<name>.tmp`` beside the local ``path``, then rename it over ``path``."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    write(tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def is_uri(where: str | Path) -> bool:
+    """Whether ``where`` names a filesystem by scheme (``s3://…``, ``gs://…``, ``file://…``) rather than a path."""
+    return isinstance(where, str) and bool(_SCHEME.match(where))
+
+
+@dataclass(frozen=True)
+class Location:
+    """A file or folder on the local disk or on any pyarrow filesystem; ``str()`` gives it as the user wrote it."""
+
+    fs: Any  # pyarrow.fs.FileSystem
+    path: str  # the filesystem's own path (bucket/key for S3)
+    uri: str
+
+    @classmethod
+    def of(cls, where: str | Path | Location) -> Location:
+        """``where`` as a location: a path (relative ones as given), or a URI opened with pyarrow."""
+        if isinstance(where, Location):
+            return where
+        import pyarrow.fs as pafs
+
+        if is_uri(where):
+            try:
+                fs, path = pafs.FileSystem.from_uri(str(where))
+            except Exception as err:  # pyarrow raises ArrowInvalid, OSError… for unknown schemes or bad URIs
+                raise InputError(f"{where}: not a filesystem URI pyarrow can open ({err})") from None
+            return cls(fs, path.rstrip("/"), str(where).split("?", 1)[0].rstrip("/"))
+        return cls(pafs.LocalFileSystem(), str(Path(where).absolute()), str(where))
+
+    def __truediv__(self, name: str) -> Location:
+        return Location(self.fs, f"{self.path}/{name}", f"{self.uri}/{name}")
+
+    def __str__(self) -> str:
+        return self.uri
+
+    @property
+    def name(self) -> str:
+        """The last component of the path."""
+        return PurePosixPath(self.path).name
+
+    @property
+    def local(self) -> Path | None:
+        """The local path, or None on a remote filesystem."""
+        import pyarrow.fs as pafs
+
+        return Path(self.path) if isinstance(self.fs, pafs.LocalFileSystem) else None
+
+    def _type(self) -> Any:
+        return self.fs.get_file_info(self.path).type
+
+    def exists(self) -> bool:
+        """A file or folder (on object storage: any key below it) is there."""
+        import pyarrow.fs as pafs
+
+        return self._type() != pafs.FileType.NotFound
+
+    def is_file(self) -> bool:
+        """A file is there."""
+        import pyarrow.fs as pafs
+
+        return self._type() == pafs.FileType.File
+
+    def read_bytes(self) -> bytes:
+        """The file's contents; a missing file is an :class:`InputError` naming it."""
+        try:
+            with self.fs.open_input_stream(self.path) as f:
+                return f.read()
+        except FileNotFoundError:
+            raise InputError(f"{self}: no such file") from None
+        except OSError as err:
+            raise InputError(f"{self}: cannot be read ({err})") from None
+
+    def read_text(self) -> str:
+        """The file's contents as UTF-8 text."""
+        return self.read_bytes().decode()
+
+    def write_bytes(self, data: bytes) -> Location:
+        """Replace the file with ``data`` so no reader sees it half-written (see the module docstring)."""
+        local = self.local
+        if local is not None:
+            local.parent.mkdir(parents=True, exist_ok=True)
+            replace_atomically(local, lambda tmp: tmp.write_bytes(data))
+        else:
+            with self.fs.open_output_stream(self.path) as f:
+                f.write(data)
+        return self
+
+    def write_text(self, text: str) -> Location:
+        """Replace the file with ``text`` (UTF-8), as :meth:`write_bytes`."""
+        return self.write_bytes(text.encode())
+
+    def mkdir(self) -> None:
+        """Create the folder and its parents (object storage has no folders: nothing to do there)."""
+        local = self.local
+        if local is not None:
+            local.mkdir(parents=True, exist_ok=True)
+
+    def delete(self) -> None:
+        """Remove the file."""
+        self.fs.delete_file(self.path)
+
+    def files(self, pattern: str = "*") -> list[Location]:
+        """Files at any depth below this folder whose path ends like ``pattern`` (``training/*.parquet``), sorted.
+
+        Names starting with ``.`` or ``_`` anywhere below the folder (temporary files, markers) are skipped, as
+        pyarrow and pandas skip them.
+        """
+        import pyarrow.fs as pafs
+
+        selector = pafs.FileSelector(self.path, recursive=True, allow_not_found=True)
+        out = []
+        for info in self.fs.get_file_info(selector):
+            if info.type != pafs.FileType.File:
+                continue
+            rel = PurePosixPath(info.path).relative_to(self.path)
+            if any(part[0] in "._" for part in rel.parts) or not rel.match(pattern):
+                continue
+            out.append(Location(self.fs, info.path, f"{self.uri}/{rel}"))
+        return sorted(out, key=lambda loc: loc.path)
+
+    def copy_to(self, dest: Location) -> None:
+        """Copy every file below this folder to the same relative paths below ``dest`` (e.g. disk ↔ S3)."""
+        for f in self.files():
+            rel = PurePosixPath(f.path).relative_to(self.path)
+            (dest / str(rel)).write_bytes(f.read_bytes())
