@@ -35,8 +35,9 @@ bench: $(STAMP)
 basis: $(STAMP)
 	$(VENV)/bin/coevo basis
 
-# The sweep: local Ray on this machine (loopback), or, with RAY_ADDRESS set, submitted to that cluster with
-# `ray job submit` (OUT must then be an absolute path the driver's node can write). make sweep CONFIG=debug is short.
+# The sweep: local Ray on this machine (loopback), or, with RAY_ADDRESS set (the head's dashboard, http://HEAD:8265),
+# submitted to that cluster as a Ray job whose logs are followed (OUT must then be an absolute path on the cluster or
+# a URI; token auth: cluster/README.md). make sweep CONFIG=debug is short.
 sweep: $(STAMP)
 ifneq ($(RAY_ADDRESS),)
 	@case "$(OUT)" in /*|*://*) ;; *) echo "make sweep: with RAY_ADDRESS set, OUT must be an absolute path or a URI (a relative one lands in Ray's unpacked working copy and is lost)"; exit 2;; esac
@@ -45,7 +46,7 @@ endif
 ifeq ($(RAY_ADDRESS),)
 	$(VENV)/bin/coevo sweep --local --config $(CONFIG) $(if $(OUT),--out $(OUT))
 else
-	$(VENV)/bin/ray job submit --address "$(RAY_ADDRESS)" -- coevo sweep --config $(CONFIG) --out $(OUT)
+	$(VENV)/bin/coevo sweep --submit --address "$(RAY_ADDRESS)" --config $(CONFIG) --out $(OUT)
 endif
 
 clean:

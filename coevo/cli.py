@@ -329,6 +329,16 @@ def cmd_eval(args: argparse.Namespace) -> None:
 
 def cmd_sweep(args: argparse.Namespace) -> None:
     """CMA-ES over the design space on Ray: progress on stderr, the summary and best design on stdout."""
+    if args.submit:
+        from coevo.search.submit import submit
+
+        if args.local:
+            raise ConfigError("--submit sends the sweep to a cluster; --local runs it here: choose one")
+        if args.resume and (args.config or args.out):
+            raise ConfigError("--resume DIR continues that sweep with its own config: drop --config and --out")
+        cfg = None if args.resume else _config(args)
+        overrides = tuple(args.set or ()) if args.resume else ()
+        raise SystemExit(submit(cfg, args.out, args.address, args.resume, overrides, stream=sys.stderr))
     from coevo.search.driver import default_run_dir, sweep
 
     cfg, run_dir = _run_folder(args, default_run_dir)
@@ -393,7 +403,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="sweep folder (default: results/sweep-<method>/<terrain>-seed<seed>-<time>)")
     p.add_argument("--resume", metavar="DIR", help="continue the sweep in DIR after its last complete generation")
     p.add_argument("--local", action="store_true", help="start Ray on this machine (loopback), ignoring RAY_ADDRESS")
-    p.add_argument("--address", help="Ray cluster to join (default: RAY_ADDRESS, else a local Ray)")
+    p.add_argument("--address", help="Ray cluster to join, or with --submit its dashboard (default: RAY_ADDRESS)")
+    p.add_argument(
+        "--submit", action="store_true", help="submit the sweep as a Ray job to the cluster and follow its logs"
+    )
 
     p = add("eval", cmd_eval, "deterministic evaluation of a trained controller on a body")
     p.add_argument("checkpoint", help="a checkpoint file, or a run folder (its newest checkpoint)")

@@ -43,6 +43,7 @@ from coevo.search import cluster
 from coevo.search.worker import CandidateWorker, Weights, to_numpy
 
 STATE = "sweep_state.pt"
+BASIS = "basis.npz"  # the basis a spectral sweep was made with, kept in its folder
 _PING = -1  # marks a future that waits for a restarted worker, not a candidate
 STATE_FORMAT = 1
 
@@ -96,6 +97,27 @@ def _controller(
     except RuntimeError as err:
         raise checkpoint.CheckpointError(f"{data['path']}: its networks do not load ({err})") from None
     return cfg, to_numpy(actor, critic), data["path"]
+
+
+def _with_run_basis(cfg: ExperimentConfig, run_dir: Location, resume: bool) -> ExperimentConfig:
+    """The config with the basis to use: on resume, the run's own copy where the configured file is not there.
+
+    A resumed sweep may start where the configured path means nothing (a new Ray job's working directory, another
+    machine): its folder carries the basis it was made with. A configured basis that differs from it is refused.
+    """
+    copy = run_dir / BASIS
+    if cfg.design.space != "spectral" or not resume or not copy.is_file():
+        return cfg
+    configured = Location.of(cfg.design.basis)
+    if configured.is_file():
+        if configured.read_bytes() != copy.read_bytes():
+            raise ConfigError(f"design.basis {configured} differs from the basis this sweep was made with ({copy})")
+        return cfg
+    local = copy.local
+    if local is None:
+        local = Path(tempfile.mkdtemp(prefix="coevo-basis-")) / BASIS
+        local.write_bytes(copy.read_bytes())
+    return dataclasses.replace(cfg, design=dataclasses.replace(cfg.design, basis=str(local)))
 
 
 def _start_z(cfg: ExperimentConfig, space: DesignSpace) -> np.ndarray:
@@ -202,6 +224,7 @@ def sweep(
     from ray.exceptions import RayActorError, RayError
 
     run_dir = Location.of(run_dir)
+    stored_cfg, cfg = cfg, _with_run_basis(cfg, run_dir, resume)
     space = design_space(cfg)
     method = method_name(cfg)
     if not resume and (run_dir / STATE).exists():
@@ -213,18 +236,20 @@ def sweep(
     if resume and state is None and not (run_dir / "config.yaml").is_file():
         raise InputError(f"--resume {run_dir}: not a sweep folder (no {STATE}, no config.yaml)")
     run_dir.mkdir()
-    write_config(cfg, run_dir / "config.yaml")
+    write_config(stored_cfg, run_dir / "config.yaml")
+    if cfg.design.space == "spectral" and not (run_dir / BASIS).is_file():
+        (run_dir / BASIS).write_bytes(Location.of(cfg.design.basis).read_bytes())
     cfg, weights, controller_from = _controller(cfg, run_dir, stream)
     if state is None:
         state = _State(0, _cma(space, _start_z(cfg, space), cfg), weights, 0, 0.0, None)
     sw = cfg.sweep
     fixed_cols = {"experiment": sw.experiment or f"sweep-{method}", "run_id": run_dir.name, "method": method,
                   "terrain": cfg.terrain, "seed": sw.seed, "code_version": code_version(),
-                  "config_hash": config_hash(cfg)}  # fmt: skip
+                  "config_hash": config_hash(stored_cfg)}  # fmt: skip
     cluster.start(address, num_cpus=None if address else max(os.cpu_count() or 1, sw.workers * sw.worker_cpus))
     remote = ray.remote(num_cpus=sw.worker_cpus, max_restarts=-1, max_task_retries=0)(CandidateWorker)
     cfg_dict = to_dict(cfg)
-    workers = [remote.remote(cfg_dict, i) for i in range(sw.workers)]
+    workers = [remote.remote(cfg_dict, i, space) for i in range(sw.workers)]  # the space as data: no file needed
     session_start, session_gens = time.perf_counter(), 0
     interrupted = False
     try:
@@ -252,13 +277,15 @@ def sweep(
                         try:
                             ray.get(ready[0])
                             idle.append(w)
-                        except RayError:
+                        except RayError as err:
+                            _check_started(err, w)
                             futures[workers[w].pid.remote()] = (_PING, w)
                         continue
                     try:
                         done[i] = _succeeded(ray.get(ready[0]), tries[i])
                         idle.append(w)
                     except RayError as err:
+                        _check_started(err, w)
                         if isinstance(err, RayActorError):
                             futures[workers[w].pid.remote()] = (_PING, w)  # Ray restarts it; use it when it answers
                         else:
@@ -345,6 +372,17 @@ def sweep(
         "controller": controller_from,
         "best": state.best,
     }
+
+
+class WorkerStartError(InputError):
+    """A sweep worker raised in its constructor: the cluster cannot run coevo as configured (install, config)."""
+
+
+def _check_started(err: Exception, worker: int) -> None:
+    # Restarting a worker whose constructor raises would loop forever: stop the sweep and say why.
+    if getattr(err, "actor_init_failed", False):
+        lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+        raise WorkerStartError(f"sweep worker {worker} could not start: {lines[-1] if lines else err}") from None
 
 
 def _succeeded(result: dict[str, Any], attempt: int) -> dict[str, Any]:

@@ -19,10 +19,10 @@ import torch
 
 from coevo.config import from_dict
 from coevo.experiment import ExperimentConfig, make_env
-from coevo.morphology.spaces import DesignConfig
+from coevo.morphology.spaces import DesignConfig, DesignSpace
 from coevo.rl.evaluate import Controller, evaluate
 from coevo.rl.runner import Runner
-from coevo.rl.train import design_space, runner_config
+from coevo.rl.train import runner_config
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
 
 Weights = dict[str, dict[str, np.ndarray]]
@@ -43,7 +43,7 @@ def load_numpy(actor: torch.nn.Module, critic: torch.nn.Module, weights: Weights
 class CandidateWorker:
     """Fine-tunes the shared controller on one candidate body after another (see the module docstring)."""
 
-    def __init__(self, cfg: dict[str, Any], worker_id: int) -> None:
+    def __init__(self, cfg: dict[str, Any], worker_id: int, space: DesignSpace) -> None:
         os.environ.pop("WORLD_SIZE", None)  # else rsl-rl turns on multi-GPU mode
         base = from_dict(ExperimentConfig, cfg)
         sw = base.sweep
@@ -55,7 +55,7 @@ class CandidateWorker:
             sim=dataclasses.replace(base.sim, num_envs=sw.worker_envs, threads=threads),
             train=dataclasses.replace(base.train, learn_threads=threads, ppo=ppo),
         )
-        self.space = design_space(base)
+        self.space = space  # from the driver: a worker's node needs no basis file
         self.worker_id = worker_id
         self.node = _node_id()
         self.env = make_env(self.cfg)
