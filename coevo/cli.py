@@ -295,7 +295,7 @@ def cmd_train(args: argparse.Namespace) -> None:
 def cmd_eval(args: argparse.Namespace) -> None:
     """Deterministic evaluation of a checkpoint's controller on a body (default: the design policy's mean)."""
     from coevo.morphology.spaces import design_from_file
-    from coevo.rl.evaluate import evaluate, evaluate_in_myosuite, load_controller
+    from coevo.rl.evaluate import evaluate, evaluate_in_myosuite, load_controller, record_evaluation
     from coevo.sim.terrain import check_terrain
 
     if args.episodes < 1:
@@ -306,7 +306,7 @@ def cmd_eval(args: argparse.Namespace) -> None:
     ctl = load_controller(args.checkpoint)
     terrain = terrain or ctl.cfg.terrain
     if args.design:
-        triads, source = design_from_file(args.design, ctl.space), args.design
+        triads, source, z = design_from_file(args.design, ctl.space), args.design, None
     else:
         z = _parse_z(args.z, ctl.space.dim) if args.z else ctl.default_z()
         triads = ctl.space.decode(z).triads
@@ -316,6 +316,8 @@ def cmd_eval(args: argparse.Namespace) -> None:
     result = run(ctl, triads, terrain, args.episodes, args.seed, **kwargs)
     result.update(checkpoint=ctl.path, iteration=ctl.iteration, terrain=terrain, design=source,
                   simulator="myosuite" if args.in_myosuite else "coevo")  # fmt: skip
+    result["recorded"] = str(record_evaluation(ctl, result, triads, z))
+    gait = result["gait"] or {}
     lines = [
         f"{ctl.path} (iteration {ctl.iteration}) on {terrain}, {source}, {result['simulator']}: "
         f"{result['episodes']} episodes from seed {args.seed}",
@@ -324,6 +326,9 @@ def cmd_eval(args: argparse.Namespace) -> None:
         f"{'seed':>6}{'return':>12}{'length':>8}{'fell':>6}",
     ]
     lines += [f"{e['seed']:>6}{e['return']:>12.3f}{e['length']:>8.0f}{e['fell']:>6.0f}" for e in result["per_episode"]]
+    if gait:
+        lines.append("gait: " + "  ".join(f"{k} {v:.3g}" for k, v in gait.items()))
+    lines.append(f"recorded: {result['recorded']} (the evaluations table)")
     _emit(args, result, "\n".join(lines))
 
 

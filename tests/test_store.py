@@ -85,3 +85,26 @@ def test_a_table_of_another_column_type_is_named(tmp_path):
     pq.write_table(broken.replace_schema_metadata(data.schema.metadata), part)
     with pytest.raises(StoreError, match="column types differ"):
         store.load(tmp_path, "training")
+
+
+def test_an_older_schema_version_reads_with_the_added_columns_as_nan(tmp_path):
+    # A candidates file of schema version 1 (before the gait columns), written as coevo 0.1 wrote it.
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    version, schema = store.TABLES["candidates"]
+    added = [name for name, _ in store.ADDED[("candidates", 2)]]
+    old = pa.schema([f for f in schema if f.name not in added])
+    row = {f.name: ([0.0] if pa.types.is_list(f.type) else 0 if pa.types.is_integer(f.type) else
+                    0.5 if pa.types.is_floating(f.type) else "x") for f in old}  # fmt: skip
+    meta = {b"coevo.table": b"candidates", b"coevo.schema_version": b"1"}
+    (tmp_path / "run" / "candidates").mkdir(parents=True)
+    pq.write_table(pa.Table.from_pylist([row], schema=old.with_metadata(meta)), tmp_path / "run/candidates/g.parquet")
+    got = store.load(tmp_path / "run", "candidates")
+    assert version == 2 and list(got.columns) == schema.names
+    assert got[added].isna().all(axis=None) and got.fitness.tolist() == [0.5]
+    # A newer version than this coevo knows is refused, naming both.
+    meta[b"coevo.schema_version"] = b"9"
+    pq.write_table(pa.Table.from_pylist([row], schema=old.with_metadata(meta)), tmp_path / "run/candidates/g.parquet")
+    with pytest.raises(StoreError, match="schema version 9, this coevo reads versions 1 to 2"):
+        store.load(tmp_path / "run", "candidates")

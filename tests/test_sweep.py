@@ -55,6 +55,7 @@ def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
     assert got == [(g, i) for g in range(2) for i in range(3)]  # every (generation, candidate) once
     assert (cand.status == "ok").all() and np.isfinite(cand.fitness).all() and (cand.env_steps > 0).all()
     assert cand.z.map(len).eq(15).all() and cand.sigma.map(len).eq(40).all()
+    assert np.isfinite(cand.gait_speed).all() and cand.gait_duty_factor.between(0, 1).all()  # gait after fine-tuning
     gens = load_table(run, "generations")
     assert gens.generation.tolist() == [0, 1] and (gens.evaluations == 3).all()
     assert gens.env_steps.is_monotonic_increasing and (gens.sigma > 0).all()

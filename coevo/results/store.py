@@ -21,6 +21,7 @@ import pyarrow.parquet as pq
 
 from coevo.errors import InputError
 from coevo.location import Location
+from coevo.sim.gait import METRICS as GAIT_METRICS
 
 ROWS_PER_FILE = 1000
 _META_TABLE = b"coevo.table"
@@ -33,6 +34,7 @@ _IDENTITY = [("experiment", pa.string()), ("run_id", pa.string()), ("method", pa
              ("seed", pa.int64())]  # fmt: skip
 _PROVENANCE = [("code_version", pa.string()), ("config_hash", pa.string())]
 _F, _I, _S, _LIST = pa.float64(), pa.int64(), pa.string(), pa.list_(pa.float64())
+_GAIT = [(f"gait_{m}", _F) for m in GAIT_METRICS]
 
 
 def _table(*columns: tuple[str, pa.DataType]) -> pa.Schema:
@@ -73,7 +75,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "candidates": (
-        1,
+        2,
         _table(
             ("space", _S),
             ("generation", _I),
@@ -96,6 +98,24 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("wall_s", _F),
             ("node", _S),
             ("worker", _I),
+            *_GAIT,
+        ),  # fmt: skip
+    ),
+    "evaluations": (
+        1,
+        _table(
+            ("checkpoint", _S),
+            ("iteration", _I),
+            ("design", _S),
+            ("simulator", _S),
+            ("episode", _I),
+            ("episode_seed", _I),
+            ("z", _LIST),
+            ("return", _F),
+            ("length", _F),
+            ("fell", _F),
+            ("diverged", _I),
+            *_GAIT,
         ),  # fmt: skip
     ),
     "generations": (
@@ -117,6 +137,9 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
 }
 
 REWARD_TERMS = _TERMS
+
+#: Columns each schema version added, by (table, version): older files are read with them as nulls (NaN).
+ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {("candidates", 2): _GAIT}
 
 
 class StoreError(InputError):
@@ -218,9 +241,15 @@ def _read_file(path: Location, table: str) -> pa.Table:
     if meta.get(_META_TABLE) != table.encode():
         found = meta.get(_META_TABLE, b"none").decode()
         raise StoreError(f"{path}: not a coevo {table!r} table (its table tag is {found!r})")
-    if meta.get(_META_VERSION) != str(version).encode():
-        found = meta.get(_META_VERSION, b"none").decode()
-        raise StoreError(f"{path}: {table} schema version {found}, this coevo reads version {version}")
+    found = meta.get(_META_VERSION, b"none").decode()
+    if found != str(version):
+        older = found.isdigit() and 1 <= int(found) < version
+        if not older:
+            raise StoreError(f"{path}: {table} schema version {found}, this coevo reads versions 1 to {version}")
+        for v in range(int(found) + 1, version + 1):  # an older file: the columns added since read as nulls
+            for name, typ in ADDED.get((table, v), []):
+                if name not in data.schema.names:
+                    data = data.append_column(pa.field(name, typ), pa.nulls(len(data), typ))
     missing, extra = set(schema.names) - set(data.schema.names), set(data.schema.names) - set(schema.names)
     if missing or extra:
         raise StoreError(

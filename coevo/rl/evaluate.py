@@ -9,6 +9,8 @@ rows written into its model: from the same seed it gives the same return, a cros
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,9 +23,13 @@ from tensordict import TensorDict
 from coevo.config import from_dict
 from coevo.errors import InputError
 from coevo.experiment import ExperimentConfig
+from coevo.location import Location
 from coevo.morphology.spaces import DesignSpace
+from coevo.results.store import write_part
 from coevo.rl import checkpoint
 from coevo.rl.design import DesignPolicy
+from coevo.sim.gait import METRICS as GAIT_METRICS
+from coevo.sim.gait import GaitProbe, GaitTrace, gait_metrics, mean_metrics
 from coevo.sim.myoleg import load_model
 from coevo.sim.task import TaskConfig
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig, design_observation
@@ -91,6 +97,7 @@ def load_controller(path: str | Path) -> Controller:
 
 def _summary(episodes: list[dict[str, float]], diverged: int) -> dict[str, Any]:
     ret = np.array([e["return"] for e in episodes])
+    gaits = [e["gait"] for e in episodes if "gait" in e]
     return {
         "episodes": len(episodes),
         "return_mean": float(ret.mean()),
@@ -98,6 +105,7 @@ def _summary(episodes: list[dict[str, float]], diverged: int) -> dict[str, Any]:
         "length_mean": float(np.mean([e["length"] for e in episodes])),
         "fell_fraction": float(np.mean([e["fell"] for e in episodes])),
         "diverged": diverged,
+        "gait": mean_metrics(gaits) if gaits else None,
         "per_episode": episodes,
     }
 
@@ -112,9 +120,10 @@ def evaluate(
     threads: int = 1,
     env: MyoLegVecEnv | None = None,
 ) -> dict[str, Any]:
-    """E deterministic episodes of ``controller`` on the body ``triads``: mean and spread of return, length, falls.
+    """E deterministic episodes of ``controller`` on the body ``triads``: return, length, falls and gait metrics.
 
-    ``env`` (E envs on ``terrain``) is reused instead of building one, e.g. by a sweep worker for every candidate: it
+    Per episode and as means over them (``gait``: :func:`coevo.sim.gait.gait_metrics`). ``env`` (E envs on
+    ``terrain``) is reused instead of building one, e.g. by a sweep worker for every candidate: it
     is reseeded and given the body, so the episodes are those a fresh env would run.
     """
     if episodes < 1:
@@ -128,21 +137,30 @@ def evaluate(
             raise ValueError(f"an evaluation env of {env.num_envs} envs cannot run {episodes} episodes")
         env.reseed(seed)
         env.set_designs(triads, now=True)
-    finished: dict[int, dict[str, float]] = {}
+    finished: dict[int, dict[str, Any]] = {}
     diverged = 0
     obs = env.get_observations()
+    probe = GaitProbe(env.batch.model(0))
+    traces = [GaitTrace(dt=task.frame_skip * probe.timestep) for _ in range(episodes)]
+    for i, trace in enumerate(traces):
+        probe.sample(env.batch.datas[i], trace)
     try:
         for _ in range(task.max_episode_steps):
             obs, _, dones, extras = env.step(controller.act(obs))
             diverged += int(extras["diverged"].sum())
             log = extras["log"]
-            for j, i in enumerate(np.flatnonzero(dones.numpy())):
+            done = dones.numpy()
+            for i in np.flatnonzero(~done):  # a finished env was reset inside step: its state is the next episode's
+                if i not in finished:
+                    probe.sample(env.batch.datas[i], traces[i])
+            for j, i in enumerate(np.flatnonzero(done)):
                 if i not in finished:
                     finished[int(i)] = {
                         "seed": seed + int(i),
                         "return": float(log["Episode/return"][j]),
                         "length": float(log["Episode/length"][j]),
                         "fell": float(log["Episode/fell"][j]),
+                        "gait": gait_metrics(traces[i]),
                     }
             if len(finished) == episodes:
                 break
@@ -188,3 +206,37 @@ def evaluate_in_myosuite(
         env.close()
         rows.append({"seed": seed + i, "return": total, "length": float(length), "fell": float(fell)})
     return _summary(rows, 0)
+
+
+def record_evaluation(
+    controller: Controller, result: dict[str, Any], triads: np.ndarray, z: np.ndarray | None
+) -> Location:
+    """Write ``result``'s episodes as rows of the ``evaluations`` table in the checkpoint's run folder.
+
+    ``result`` is ``coevo eval``'s, with its ``terrain``, ``design`` and ``simulator`` keys. One file per evaluation,
+    named for its time, checkpoint iteration, terrain, seed and body, so repeating the same evaluation replaces its
+    file instead of adding rows. Returns the file written.
+    """
+    from coevo.experiment import method_name
+    from coevo.rl.train import code_version, config_hash
+
+    cfg = controller.cfg
+    run = Path(controller.path).parent
+    nan = float("nan")
+    rows = []
+    for k, e in enumerate(result["per_episode"]):
+        gait = e.get("gait") or {}
+        rows.append({
+            "experiment": cfg.train.experiment or method_name(cfg), "run_id": run.name, "method": method_name(cfg),
+            "terrain": result["terrain"], "seed": cfg.train.seed, "checkpoint": Path(controller.path).name,
+            "iteration": controller.iteration, "design": result["design"], "simulator": result["simulator"],
+            "episode": k, "episode_seed": int(e["seed"]), "z": [] if z is None else np.asarray(z, float).tolist(),
+            "return": e["return"], "length": e["length"], "fell": e["fell"],
+            "diverged": int(result["diverged"]) if k == 0 else 0,
+            **{f"gait_{m}": float(gait.get(m, nan)) for m in GAIT_METRICS},
+            "code_version": code_version(), "config_hash": config_hash(cfg),
+        })  # fmt: skip
+    body = hashlib.sha1(np.ascontiguousarray(triads, dtype=float).tobytes()).hexdigest()[:8]
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    name = f"{stamp}-it{controller.iteration}-{result['terrain']}-seed{result['per_episode'][0]['seed']}-{body}"
+    return write_part(run, "evaluations", name, rows)

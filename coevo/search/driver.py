@@ -41,6 +41,7 @@ from coevo.rl.evaluate import build_models
 from coevo.rl.train import code_version, config_hash, design_space, run_meta, stamped_run_dir, train
 from coevo.search import cluster
 from coevo.search.worker import CandidateWorker, Weights, to_numpy
+from coevo.sim.gait import METRICS as GAIT_METRICS
 
 STATE = "sweep_state.pt"
 BASIS = "basis.npz"  # the basis a spectral sweep was made with, kept in its folder
@@ -439,4 +440,5 @@ def _candidate_row(fixed: dict[str, Any], space: DesignSpace, g: int, i: int, z:
         "wall_s": r.get("wall_s", nan),
         "node": r.get("node", ""),
         "worker": r.get("worker", -1),
+        **{f"gait_{k}": (r.get("gait") or {}).get(k, nan) for k in GAIT_METRICS},
     }

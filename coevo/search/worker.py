@@ -101,6 +101,7 @@ class CandidateWorker:
             "return_std": after["return_std"],
             "length_mean": after["length_mean"],
             "fell_fraction": after["fell_fraction"],
+            "gait": after["gait"],
             "diverged": int(diverged),
             "clip_l1": float(decoded.clip_l1),
             "triads": decoded.triads[self.space.groups.representatives],
