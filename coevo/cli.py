@@ -1,4 +1,4 @@
-"""The ``coevo`` command line: ``coevo basis | design | rollout | train | eval | sweep | passive | config | bench``.
+"""The ``coevo`` command line: ``basis | design | rollout | train | eval | render | sweep | report | bench`` and more.
 
 Every verb that computes figures takes ``--json`` (one JSON object on stdout) and exits with status 2 and a
 one-line error on bad input, before any work starts where the input can be checked up front.
@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -292,25 +293,59 @@ def cmd_train(args: argparse.Namespace) -> None:
     _emit(args, result, "\n".join(lines))
 
 
+def _body(args: argparse.Namespace, ctl: Any) -> tuple[Any, str, Any]:
+    """The body ``--design FILE`` or ``--z`` names (default: the controller's design policy mean).
+
+    Returns its triads, a label for it, and its latent (None for a file).
+    """
+    from coevo.morphology.spaces import design_from_file
+
+    if args.design and args.z:
+        raise ConfigError("give --design FILE or --z, not both")
+    if args.design:
+        return design_from_file(args.design, ctl.space), args.design, None
+    z = _parse_z(args.z, ctl.space.dim) if args.z else ctl.default_z()
+    source = "--z" if args.z else ("design policy mean" if ctl.space.dim else "unmodified body")
+    return ctl.space.decode(z).triads, source, z
+
+
+def cmd_render(args: argparse.Namespace) -> None:
+    """An offscreen video of a controller walking with a body, and the gait metrics of that rollout."""
+    if "MUJOCO_GL" not in os.environ:
+        # MuJoCo picks its OpenGL when imported (the CLI already did): start again with headless EGL.
+        os.environ["MUJOCO_GL"] = "egl"
+        os.execv(sys.executable, [sys.executable, "-m", "coevo.cli", *sys.argv[1:]])
+    from coevo.rl.evaluate import load_controller
+    from coevo.rl.render import check_gl, render
+    from coevo.sim.terrain import check_terrain
+
+    check_gl()
+    terrain = check_terrain(args.terrain) if args.terrain else None
+    ctl = load_controller(args.checkpoint)
+    triads, source, _ = _body(args, ctl)
+    terrain = terrain or ctl.cfg.terrain
+    out = args.out or str(Path(ctl.path).parent / f"render-{terrain}-seed{args.seed}.mp4")
+    result = render(ctl, triads, terrain, out, args.seconds, args.fps, args.width, args.height, args.seed)
+    result.update(checkpoint=ctl.path, design=source, terrain=terrain)
+    gait = "  ".join(f"{k} {v:.3g}" for k, v in result["gait"].items())
+    text = (
+        f"{result['video']}: {result['frames']} frames of {result['width']}x{result['height']} at "
+        f"{result['fps']:.1f} fps, {result['seconds']:.2f} s ({result['end']}), {source} on {terrain}\ngait: {gait}"
+    )
+    _emit(args, result, text)  # fmt: skip
+
+
 def cmd_eval(args: argparse.Namespace) -> None:
     """Deterministic evaluation of a checkpoint's controller on a body (default: the design policy's mean)."""
-    from coevo.morphology.spaces import design_from_file
     from coevo.rl.evaluate import evaluate, evaluate_in_myosuite, load_controller, record_evaluation
     from coevo.sim.terrain import check_terrain
 
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.design and args.z:
-        raise ConfigError("give --design FILE or --z, not both")
     terrain = check_terrain(args.terrain) if args.terrain else None
     ctl = load_controller(args.checkpoint)
     terrain = terrain or ctl.cfg.terrain
-    if args.design:
-        triads, source, z = design_from_file(args.design, ctl.space), args.design, None
-    else:
-        z = _parse_z(args.z, ctl.space.dim) if args.z else ctl.default_z()
-        triads = ctl.space.decode(z).triads
-        source = "--z" if args.z else ("design policy mean" if ctl.space.dim else "unmodified body")
+    triads, source, z = _body(args, ctl)
     run = evaluate_in_myosuite if args.in_myosuite else evaluate
     kwargs = {} if args.in_myosuite else {"threads": ctl.cfg.sim.threads}
     result = run(ctl, triads, terrain, args.episodes, args.seed, **kwargs)
@@ -412,6 +447,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--submit", action="store_true", help="submit the sweep as a Ray job to the cluster and follow its logs"
     )
+
+    p = add("render", cmd_render, "offscreen video of a controller walking with a body, with its gait metrics")
+    p.add_argument("checkpoint", help="a coevo train checkpoint, or a run folder (its newest)")
+    p.add_argument("--design", help="a design JSON (learned_design.json, best_design.json)")
+    p.add_argument("--z", help="a latent, comma-separated")
+    p.add_argument("--terrain", help="walk | rough | hilly | stair (default: the checkpoint's)")
+    p.add_argument("--seconds", type=float, default=5.0, help="length of the rollout (it stops at a fall)")
+    p.add_argument("--fps", type=float, default=25.0, help="frames per second of the video")
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--seed", type=int, default=0, help="the env's seed (its terrain)")
+    p.add_argument("--out", help="video file, .mp4 or .gif (default: <run>/render-<terrain>-seed<seed>.mp4)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
 
     p = add("eval", cmd_eval, "deterministic evaluation of a trained controller on a body")
     p.add_argument("checkpoint", help="a checkpoint file, or a run folder (its newest checkpoint)")

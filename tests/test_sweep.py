@@ -63,6 +63,9 @@ def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
     assert best["fitness"] == pytest.approx(cand.fitness.max())
     # The best design is a file the rest of coevo reads: eval (with the pretrained controller) and a sweep's start.
     assert main(["eval", str(run / "controller"), "--design", str(run / "best_design.json"), "--episodes", "1"]) == 0
+    # The sweep's own shared controller after its last generation is a checkpoint too (the newest only).
+    assert [p.name for p in (run / "shared").iterdir()] == ["model_2.pt"]
+    assert main(["eval", str(run / "shared"), "--design", str(run / "best_design.json"), "--episodes", "1"]) == 0
     rollout = ["rollout", "--design", str(run / "best_design.json"), "--steps", "3", "--set", "sim.num_envs=1"]
     assert main([*rollout, "--set", f"design.basis={small_basis_file}"]) == 0
     assert sweep(tiny(small_basis_file, f"sweep.start={run / 'best_design.json'}", "sweep.generations=1",

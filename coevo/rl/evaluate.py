@@ -88,7 +88,7 @@ def load_controller(path: str | Path) -> Controller:
     actor.load_state_dict(data["actor_state_dict"])
     actor.eval()
     policy = None
-    if space.dim:
+    if space.dim and data["coevo"].get("design") is not None:  # a sweep's shared controller has none
         policy = DesignPolicy(int(meta["policy_dim"]), space.lower, space.upper, cfg.train.design_policy)
         policy.load_state_dict(data["coevo"]["design"]["policy"])
         policy.eval()

@@ -163,6 +163,28 @@ def _save_state(run_dir: Location, state: _State) -> None:
     (run_dir / STATE).write_bytes(buf.getvalue())
 
 
+def save_shared(run_dir: Location, meta: dict[str, Any], weights: Weights, generation: int) -> Location:
+    """The shared controller as a checkpoint ``coevo eval`` and ``coevo render`` load: ``<sweep>/shared/model_<g>.pt``.
+
+    It carries no design policy (the sweep's designs are CMA-ES's: pair it with ``best_design.json``); only the
+    newest is kept.
+    """
+    blob = {
+        "actor_state_dict": {k: torch.as_tensor(np.array(v)) for k, v in weights["actor"].items()},
+        "critic_state_dict": {k: torch.as_tensor(np.array(v)) for k, v in weights["critic"].items()},
+        "iter": generation,
+        "coevo": {"meta": meta, "design": None},
+    }
+    buf = io.BytesIO()
+    torch.save(blob, buf)
+    folder = run_dir / "shared"
+    path = (folder / f"model_{generation}.pt").write_bytes(buf.getvalue())
+    for old in folder.files("model_*.pt"):
+        if old.path != path.path:
+            old.delete()
+    return path
+
+
 def _load_state(run_dir: Location) -> _State:
     path = run_dir / STATE
     if not path.is_file():
@@ -241,6 +263,7 @@ def sweep(
     if cfg.design.space == "spectral" and not (run_dir / BASIS).is_file():
         (run_dir / BASIS).write_bytes(Location.of(cfg.design.basis).read_bytes())
     cfg, weights, controller_from = _controller(cfg, run_dir, stream)
+    meta = run_meta(cfg, space)
     if state is None:
         state = _State(0, _cma(space, _start_z(cfg, space), cfg), weights, 0, 0.0, None)
     sw = cfg.sweep
@@ -345,6 +368,7 @@ def sweep(
                 (run_dir / "best_design.json").write_text(json.dumps(state.best, indent=1) + "\n")
             state.generation = g + 1
             _save_state(run_dir, state)
+            save_shared(run_dir, meta, state.weights, state.generation)
             session_gens += 1
             if stream is not None:
                 per = (time.perf_counter() - session_start) / session_gens

@@ -1,0 +1,143 @@
+"""``coevo render``: an offscreen video of a controller walking with a body, and the gait metrics of that rollout.
+
+MuJoCo's own renderer draws env 0 of a one-env :class:`~coevo.sim.vecenv.MyoLegVecEnv` after each control step
+(every ``1 / (fps * control step)``-th one) through a camera that tracks the pelvis from the side. Rendering needs
+an offscreen OpenGL, chosen by ``MUJOCO_GL`` when MuJoCo is imported: ``egl`` (a GPU, or Mesa's software EGL,
+``libegl1`` + ``libgl1-mesa-dri``) or ``osmesa`` (``libosmesa6``). The rollout stops at the first episode end.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from coevo.errors import InputError
+from coevo.rl.evaluate import Controller
+from coevo.sim.gait import GaitProbe, GaitTrace, gait_metrics
+from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
+
+GL_BACKENDS = ("egl", "osmesa", "glfw", "glx")
+
+
+class RenderError(InputError):
+    """No offscreen OpenGL is available (MUJOCO_GL), or the output cannot be written."""
+
+
+def check_gl() -> None:
+    """Fail with what to install or set when MuJoCo was imported without an offscreen OpenGL backend."""
+    backend = os.environ.get("MUJOCO_GL", "").lower()
+    if backend not in GL_BACKENDS:
+        raise RenderError(
+            f"rendering needs MUJOCO_GL=egl (a GPU, or Mesa's software EGL: apt install libegl1 libgl1-mesa-dri) "
+            f"or MUJOCO_GL=osmesa (apt install libosmesa6); it is {backend or 'unset'!r}"
+        )
+
+
+def frames(
+    controller: Controller,
+    triads: np.ndarray,
+    terrain: str,
+    seconds: float,
+    fps: float = 25.0,
+    width: int = 640,
+    height: int = 480,
+    seed: int = 0,
+    summary: dict[str, Any] | None = None,
+) -> Iterator[np.ndarray]:
+    """RGB frames (height, width, 3) of a deterministic rollout; ``summary`` receives its gait metrics and end."""
+    check_gl()
+    if seconds <= 0 or fps <= 0 or width < 16 or height < 16:
+        raise InputError(f"render: seconds and fps must be > 0 and the size at least 16x16, got {seconds}, {fps}, "
+                         f"{width}x{height}")  # fmt: skip
+    task = controller.cfg.task
+    env = MyoLegVecEnv(terrain, SimConfig(num_envs=1, threads=1, seed=seed), task, designs=triads)
+    model, data = env.batch.model(0), env.batch.datas[0]
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    try:
+        renderer = mujoco.Renderer(model, height, width)
+    except Exception as err:  # the GL backend raises several types when it cannot make a context
+        env.close()
+        raise RenderError(f"render: MuJoCo could not make an offscreen context with MUJOCO_GL="
+                          f"{os.environ.get('MUJOCO_GL')}: {err}") from None  # fmt: skip
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+    camera.trackbodyid = model.body("pelvis").id
+    camera.distance, camera.azimuth, camera.elevation = 3.0, 0.0, -10.0  # from the side: the gait in profile
+    probe = GaitProbe(model)
+    control_dt = task.frame_skip * probe.timestep
+    every = max(1, round(1 / (fps * control_dt)))
+    steps = int(round(seconds / control_dt))
+    if summary is not None:
+        summary["fps"] = 1 / (every * control_dt)  # known before the first frame: a video writer needs it
+    trace = GaitTrace(dt=control_dt)
+    probe.sample(data, trace)
+    obs = env.get_observations()
+    end, count = "time up", 0
+    try:
+        for k in range(steps):
+            if k % every == 0:
+                renderer.update_scene(data, camera)
+                count += 1
+                yield renderer.render()
+            obs, _, done, extras = env.step(controller.act(obs))
+            if bool(done[0]):
+                end = "fell" if float(extras["log"]["Episode/fell"][0]) else "episode end"
+                break
+            probe.sample(data, trace)
+    finally:
+        renderer.close()
+        env.close()
+        if summary is not None:
+            summary.update(frames=count, seconds=(len(trace.pelvis) - 1) * control_dt, end=end, width=width,
+                           height=height, gait=gait_metrics(trace))  # fmt: skip
+
+
+def render(
+    controller: Controller,
+    triads: np.ndarray,
+    terrain: str,
+    out: str | Path,
+    seconds: float = 5.0,
+    fps: float = 25.0,
+    width: int = 640,
+    height: int = 480,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Write the rollout's video to ``out``: MP4 through imageio-ffmpeg (GIF for a ``.gif`` name or without it).
+
+    Returns its frame count, rate, size, how it ended and the rollout's gait metrics.
+    """
+    import imageio.v2 as imageio
+
+    out = Path(out)
+    if out.suffix not in (".mp4", ".gif"):
+        raise InputError(f"render --out {out}: name a .mp4 or .gif file")
+    try:
+        import imageio_ffmpeg  # noqa: F401
+    except ImportError:
+        out = out.with_suffix(".gif")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    summary: dict[str, Any] = {}
+    rollout = frames(controller, triads, terrain, seconds, fps, width, height, seed, summary)
+    first = next(rollout)
+    tmp = out.with_name(f".{out.name}.tmp{out.suffix}")
+    if out.suffix == ".mp4":
+        writer = imageio.get_writer(tmp, fps=summary["fps"], codec="libx264", quality=7, macro_block_size=1,
+                                    format="FFMPEG")  # fmt: skip
+    else:
+        writer = imageio.get_writer(tmp, duration=1000 / summary["fps"], loop=0, format="GIF")
+    try:
+        writer.append_data(first)
+        for frame in rollout:
+            writer.append_data(frame)
+    finally:
+        writer.close()
+    os.replace(tmp, out)  # a finished video under the real name, never a truncated one
+    summary["video"] = str(out)
+    return summary
