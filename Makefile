@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.coevo-installed
 CONFIG ?= default
 OUT    ?=
 
-.PHONY: install test lint bench basis sweep clean
+.PHONY: install test gl lint bench basis sweep clean
 
 install: $(STAMP)
 
@@ -20,8 +20,15 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[dev]'
 	touch $(STAMP)
 
-test: $(STAMP)
+test: $(STAMP) gl
 	$(PY) -m pytest -q
+
+# coevo render and the report's frames draw offscreen through EGL (Mesa's software renderer without a GPU). Installed
+# from Debian's registry where it is missing and apt-get may run; elsewhere install libegl1 libgl1-mesa-dri yourself.
+gl:
+	@ldconfig -p | grep -q 'libEGL.so.1 ' || { command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ] && \
+	  apt-get update -q && apt-get install -y -q --no-install-recommends libegl1 libgl1-mesa-dri; } || \
+	  echo "make: no libEGL and cannot install it: coevo render needs libegl1 + libgl1-mesa-dri (or MUJOCO_GL=osmesa)"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check coevo tests

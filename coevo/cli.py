@@ -309,12 +309,36 @@ def _body(args: argparse.Namespace, ctl: Any) -> tuple[Any, str, Any]:
     return ctl.space.decode(z).triads, source, z
 
 
-def cmd_render(args: argparse.Namespace) -> None:
-    """An offscreen video of a controller walking with a body, and the gait metrics of that rollout."""
+def _offscreen_gl() -> None:
+    """Make sure MuJoCo renders headless.
+
+    MuJoCo picks its OpenGL when imported (this CLI already did), so without ``MUJOCO_GL`` the command starts again
+    with ``MUJOCO_GL=egl`` (Mesa's software EGL works without a GPU).
+    """
     if "MUJOCO_GL" not in os.environ:
-        # MuJoCo picks its OpenGL when imported (the CLI already did): start again with headless EGL.
         os.environ["MUJOCO_GL"] = "egl"
         os.execv(sys.executable, [sys.executable, "-m", "coevo.cli", *sys.argv[1:]])
+
+
+def cmd_report(args: argparse.Namespace) -> None:
+    """The report page of training runs and sweeps: figures, summary table, frames of the best designs."""
+    from coevo.analysis.report import report
+
+    if args.frames < 0:
+        raise ConfigError(f"--frames must be >= 0, got {args.frames}")
+    if args.frames:
+        _offscreen_gl()
+    out = args.out or str(Path(args.dirs[0]) / "report")
+    result = report(args.dirs, out, args.frames, args.threshold)
+    lines = [f"report of {result['runs']} runs: {result['page']}"]
+    lines += [f"  {name}: {path}" for name, path in {**result["figures"], **result["frames"]}.items()]
+    lines += [f"  missing: {m}" for m in result["missing"]]
+    _emit(args, result, "\n".join(lines))
+
+
+def cmd_render(args: argparse.Namespace) -> None:
+    """An offscreen video of a controller walking with a body, and the gait metrics of that rollout."""
+    _offscreen_gl()
     from coevo.rl.evaluate import load_controller
     from coevo.rl.render import check_gl, render
     from coevo.sim.terrain import check_terrain
@@ -447,6 +471,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--submit", action="store_true", help="submit the sweep as a Ray job to the cluster and follow its logs"
     )
+
+    p = add("report", cmd_report, "an HTML page of figures and tables for training runs and sweeps")
+    p.add_argument("dirs", nargs="+", help="run folders, sweep folders or any folder above them (paths or URIs)")
+    p.add_argument("--out", help="folder for index.html, the PNGs, summary.md and summary.csv (default: DIR/report)")
+    p.add_argument("--frames", type=int, default=3, help="frames of each run's best design walking (0: none)")
+    p.add_argument("--threshold", type=float, help="return for the env-steps-to-threshold column (default: half "
+                   "the best final return)")  # fmt: skip
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
 
     p = add("render", cmd_render, "offscreen video of a controller walking with a body, with its gait metrics")
     p.add_argument("checkpoint", help="a coevo train checkpoint, or a run folder (its newest)")

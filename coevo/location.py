@@ -71,6 +71,12 @@ class Location:
         return PurePosixPath(self.path).name
 
     @property
+    def parent(self) -> Location:
+        """The folder holding this file or folder."""
+        parent = str(PurePosixPath(self.path).parent)
+        return Location(self.fs, parent, self.uri.rsplit("/", 1)[0] if "/" in self.uri else parent)
+
+    @property
     def local(self) -> Path | None:
         """The local path, or None on a remote filesystem."""
         import pyarrow.fs as pafs

@@ -1,4 +1,4 @@
-"""Figures people look at: the basis's scree plot, the κ passive force-length curves, training curves."""
+"""Figures people look at: the basis's scree plot, κ passive curves, learning curves, CMA-ES progress, triad radars."""
 
 from __future__ import annotations
 
@@ -102,6 +102,100 @@ def learning_curves(training: pd.DataFrame, path: str | Path, window: int = 20) 
         ax.grid(alpha=0.3)
     axes[0].legend()
     fig.suptitle(f"coevo train on {terrains}: rolling mean over {window} iterations")
+    return _save(fig, path)
+
+
+def _rolling(values: pd.Series, window: int) -> np.ndarray:
+    return values.rolling(window, min_periods=1).mean().to_numpy()
+
+
+def return_curves(training: pd.DataFrame, path: str | Path, window: int = 20) -> Path:
+    """Return against env steps and against wall time per (method, terrain): mean over seeds, band min–max.
+
+    Each run's return (rolling mean over ``window`` iterations) is interpolated onto a common grid up to the
+    shortest run of its group, so seeds of different lengths average where all of them have data.
+    """
+    if training.empty:
+        raise ValueError("return_curves: the training table is empty")
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for (method, terrain), group in training.groupby(["method", "terrain"], sort=True):
+        runs = [r.sort_values("iteration") for _, r in group.groupby("run_id")]
+        for ax, xcol, scale in zip(axes, ("env_steps", "wall_s"), (1e6, 60.0), strict=True):
+            end = min(r[xcol].max() for r in runs)
+            grid = np.linspace(min(r[xcol].min() for r in runs), end, 200)
+            ys = np.array([np.interp(grid, r[xcol], _rolling(r["return_mean"].ffill(), window)) for r in runs])
+            label = f"{method} on {terrain}" + (f" ({len(runs)} seeds)" if len(runs) > 1 else "")
+            line = ax.plot(grid / scale, ys.mean(axis=0), label=label)[0]
+            if len(runs) > 1:
+                ax.fill_between(grid / scale, ys.min(axis=0), ys.max(axis=0), color=line.get_color(), alpha=0.2)
+    for ax, xlabel in zip(axes, ("env steps (millions)", "wall time (minutes)"), strict=True):
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("mean episode return")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"Learning curves: rolling mean over {window} iterations, mean over seeds (band: min–max)")
+    return _save(fig, path)
+
+
+def cmaes_progress(generations: pd.DataFrame, path: str | Path) -> Path:
+    """Per sweep: best, mean and median fitness per generation, CMA-ES's σ (right axis) and failures (×)."""
+    if generations.empty:
+        raise ValueError("cmaes_progress: the generations table is empty")
+    sweeps = list(generations.groupby("run_id", sort=True))
+    cols = min(3, len(sweeps))
+    rows = -(-len(sweeps) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.6 * rows), squeeze=False)
+    for ax, (run_id, g) in zip(axes.flat, sweeps, strict=False):
+        g = g.sort_values("generation")
+        for col, style in (("best_fitness", "-"), ("mean_fitness", "--"), ("median_fitness", ":")):
+            ax.plot(g["generation"], g[col], style, label=col.split("_")[0])
+        failed = g[g["failures"] > 0]
+        ax.plot(failed["generation"], failed["mean_fitness"], "x", color="red", label="failures")
+        twin = ax.twinx()
+        twin.plot(g["generation"], g["sigma"], color="gray", lw=1, label="σ")
+        twin.set_ylabel("CMA-ES σ", color="gray")
+        ax.set_title(f"{g['method'].iloc[0]} on {g['terrain'].iloc[0]}: {run_id}", fontsize=9)
+        ax.set_xlabel("generation")
+        ax.set_ylabel("fitness (evaluation return)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    for ax in list(axes.flat)[len(sweeps) :]:
+        ax.axis("off")
+    fig.suptitle("CMA-ES progress per generation")
+    return _save(fig, path)
+
+
+def triad_radar(designs: dict[str, dict[str, dict[str, float]]], path: str | Path) -> Path:
+    """Radar charts of σ, ν and κ per muscle group, one line per design (``{label: {group: {param: value}}}``).
+
+    Groups are the 40 symmetric ones; a design of a space without symmetry (per-muscle ``<group>_l``/``_r``) is
+    drawn as two lines, its left and its right side, so an asymmetric body shows as two shapes.
+    """
+    if not designs:
+        raise ValueError("triad_radar: no designs")
+    lines: dict[str, dict[str, dict[str, float]]] = {}
+    for label, groups in designs.items():
+        sides = {s: {g[: -len(s)]: v for g, v in groups.items() if g.endswith(s)} for s in ("_l", "_r")}
+        if sides["_l"] and len(sides["_l"]) == len(sides["_r"]) and len(sides["_l"]) * 2 == len(groups):
+            lines[f"{label} (left)"], lines[f"{label} (right)"] = sides["_l"], sides["_r"]
+        else:
+            lines[label] = groups
+    names = sorted(set().union(*(set(g) for g in lines.values())))
+    angles = np.linspace(0, 2 * np.pi, len(names), endpoint=False)
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5.6), subplot_kw={"projection": "polar"})
+    bounds = {"sigma": (0.5, 1.5), "nu": (0.5, 1.5), "kappa": (0.5, 2.0)}
+    for ax, (param, (lo, hi)) in zip(axes, bounds.items(), strict=True):
+        ax.plot(np.append(angles, angles[0]), np.ones(len(names) + 1), color="black", lw=0.8, ls=":",
+                label="unmodified (1.0)")  # fmt: skip
+        for label, groups in lines.items():
+            values = np.array([groups.get(n, {}).get(param, np.nan) for n in names])
+            ax.plot(np.append(angles, angles[0]), np.append(values, values[0]), lw=1.2, label=label)
+        ax.set_ylim(lo, hi)
+        ax.set_xticks(angles)
+        ax.set_xticklabels(names, fontsize=5)
+        ax.set_title({"sigma": "σ strength", "nu": "ν velocity", "kappa": "κ stiffness"}[param], pad=18)
+    axes[0].legend(loc="upper left", bbox_to_anchor=(-0.35, 1.18), fontsize=7)
+    fig.suptitle("Evolved triads per muscle group (multipliers of the model's values)")
     return _save(fig, path)
 
 

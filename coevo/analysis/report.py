@@ -1,0 +1,298 @@
+"""``coevo report``: an HTML page, its figures and a summary table for training runs and sweeps.
+
+Everything is read through :func:`coevo.results.load`; the page embeds its PNGs, which are also written beside
+it. Each figure answers one of the paper's questions: learning curves against env steps and wall time (RQ1,
+efficiency), CMA-ES progress per generation, the basis's scree plot (RQ4, the latent dimension k), radar charts of
+the evolved triads per muscle group (RQ2 triad synergy across the σ-, ν-, κ-only and full runs; RQ3 symmetric
+against asymmetric), a few frames of each run's best design walking with its gait metrics, and a summary table
+(also Markdown and CSV). Partial results (a sweep still running, a run without a design yet) are reported with
+what is missing named; a folder with no coevo run is an error.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from coevo.errors import InputError
+from coevo.location import Location
+from coevo.results import figures
+from coevo.results.store import load
+
+TABLE_OF_KIND = {"train": "training", "sweep": "generations"}
+
+
+@dataclass
+class Run:
+    """One training run or sweep found under a report's folders."""
+
+    kind: str  # train | sweep
+    folder: Location
+    label: str
+    table: pd.DataFrame
+    candidates: pd.DataFrame | None = None
+    design: dict[str, Any] | None = None
+    checkpoint: str | None = None
+    basis: str | None = None
+    missing: list[str] = field(default_factory=list)
+
+    @property
+    def method(self) -> str:
+        """The run's method name as its rows state it."""
+        return str(self.table["method"].iloc[0])
+
+
+def find_runs(dirs: Sequence[str | Path]) -> list[Run]:
+    """Every training run and sweep below ``dirs`` (paths or URIs), with what each lacks named."""
+    runs: list[Run] = []
+    for d in dirs:
+        root = Location.of(d)
+        if not root.exists():
+            raise InputError(f"report: {d}: no such folder")
+        found: dict[str, tuple[str, Location]] = {}
+        for kind, pattern in (("train", "training/*.parquet"), ("sweep", "generations/*.parquet"),
+                              ("sweep", "candidates/*.parquet"), ("sweep", "sweep_state.pt")):  # fmt: skip
+            for f in root.files(pattern):
+                folder = f.parent if pattern == "sweep_state.pt" else f.parent.parent
+                found.setdefault(folder.path, (kind, folder))
+        if not found:
+            raise InputError(
+                f"report: {d}: no coevo run below it (no training, generations or candidates table, no sweep state)"
+            )
+        for _, (kind, folder) in sorted(found.items()):
+            rel = PurePosixPath(folder.path).relative_to(root.path) if folder.path != root.path else None
+            label = f"{Path(str(root)).name}/{rel}" if rel else Path(str(root)).name
+            runs.append(_read_run(kind, folder, label))
+    return runs
+
+
+def _read_run(kind: str, folder: Location, label: str) -> Run:
+    missing: list[str] = []
+    try:
+        table = load(folder, TABLE_OF_KIND[kind])
+    except InputError:
+        table = pd.DataFrame()
+        missing.append(f"{label}: no {TABLE_OF_KIND[kind]} rows yet")
+    run = Run(kind, folder, label, table, missing=missing)
+    design_file = folder / ("learned_design.json" if kind == "train" else "best_design.json")
+    if design_file.is_file():
+        run.design = json.loads(design_file.read_text())
+    else:
+        missing.append(f"{label}: no {design_file.name} yet")
+    if kind == "sweep":
+        try:
+            run.candidates = load(folder, "candidates")
+        except InputError:
+            missing.append(f"{label}: no candidates rows yet")
+        if (folder / "basis.npz").is_file() and folder.local is not None:
+            run.basis = str(folder.local / "basis.npz")
+    ckpt_folder = folder if kind == "train" else folder / "shared"
+    local = ckpt_folder.local
+    found = sorted(local.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1])) if local else []
+    if found:
+        run.checkpoint = str(found[-1])
+    else:
+        missing.append(f"{label}: no local checkpoint (frames need one)")
+    if kind == "train" and (folder / "config.yaml").is_file():
+        import yaml
+
+        basis = (yaml.safe_load((folder / "config.yaml").read_text()) or {}).get("design", {}).get("basis")
+        if basis and Path(basis).is_file():
+            run.basis = basis
+    return run
+
+
+def _final(run: Run) -> tuple[float, float]:
+    """Final return ± spread: the last tenth of a run's iterations, or a sweep's last generation's candidates."""
+    if run.table.empty:
+        return math.nan, math.nan
+    if run.kind == "train":
+        t = run.table.sort_values("iteration")["return_mean"].dropna()
+        tail = t.tail(max(1, len(t) // 10))
+        return float(tail.mean()), float(tail.std(ddof=0))
+    last = int(run.table["generation"].max())
+    if run.candidates is not None and not run.candidates.empty:
+        fit = run.candidates.loc[run.candidates["generation"] == last, "fitness"].dropna()
+        if len(fit):
+            return float(fit.mean()), float(fit.std(ddof=0))
+    return float(run.table.loc[run.table["generation"] == last, "mean_fitness"].iloc[0]), math.nan
+
+
+def _steps_to(run: Run, threshold: float) -> float:
+    """Env steps when the (rolling) return or a generation's mean fitness first reached ``threshold``."""
+    if run.table.empty:
+        return math.nan
+    if run.kind == "train":
+        t = run.table.sort_values("iteration")
+        reached = t["env_steps"][t["return_mean"].rolling(20, min_periods=1).mean() >= threshold]
+    else:
+        t = run.table.sort_values("generation")
+        reached = t["env_steps"][t["mean_fitness"] >= threshold]
+    return float(reached.iloc[0]) if len(reached) else math.nan
+
+
+def summary_table(runs: Sequence[Run], threshold: float) -> pd.DataFrame:
+    """One row per run: what ran, its budget, final return ± spread, steps to ``threshold``, best design, gait."""
+    rows = []
+    for run in runs:
+        final, spread = _final(run)
+        t = run.table
+        has = not t.empty
+        rows.append({
+            "run": run.label, "kind": run.kind, "method": run.method if has else "?",
+            "terrain": t["terrain"].iloc[0] if has else "?", "seed": int(t["seed"].iloc[0]) if has else -1,
+            "iterations_or_generations": int(len(t)), "env_steps": int(t["env_steps"].max()) if has else 0,
+            "wall_min": float(t["wall_s"].max() / 60) if has else math.nan,
+            "final_return": final, "final_spread": spread, f"env_steps_to_{threshold:g}": _steps_to(run, threshold),
+            "best_fitness": float(run.design["fitness"]) if run.design and "fitness" in run.design else math.nan,
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def _aggregate(summary: pd.DataFrame) -> pd.DataFrame:
+    """Per (kind, method, terrain): seeds, final return mean ± spread over seeds, best design."""
+    g = summary.groupby(["kind", "method", "terrain"], sort=True)
+    return g.agg(seeds=("seed", "nunique"), final_return=("final_return", "mean"),
+                 spread_over_seeds=("final_return", lambda x: float(np.std(x, ddof=0))),
+                 env_steps=("env_steps", "max"), best_fitness=("best_fitness", "max")).reset_index()  # fmt: skip
+
+
+def _frames(run: Run, n: int, out: Path, missing: list[str]) -> dict[str, Any] | None:
+    """``n`` frames of the run's design walking (a strip image) and that rollout's gait metrics."""
+    from coevo.rl.evaluate import load_controller
+    from coevo.rl.render import RenderError, check_gl, frames
+
+    if run.checkpoint is None or run.design is None:
+        return None
+    try:
+        check_gl()
+        ctl = load_controller(run.checkpoint)
+        triads = ctl.space.decode(np.asarray(run.design["z"], dtype=float)).triads
+        summary: dict[str, Any] = {}
+        images = list(frames(ctl, triads, ctl.cfg.terrain, 1.5, 10.0, 320, 240, 0, summary))
+        images = [images[i] for i in np.unique(np.linspace(0, len(images) - 1, n).round().astype(int))]
+    except (RenderError, InputError) as err:
+        missing.append(f"{run.label}: frames skipped ({err})")
+        return None
+    import matplotlib.image
+
+    path = out / f"frames-{_slug(run.label)}.png"
+    matplotlib.image.imsave(path, np.concatenate(images, axis=1))
+    return {"image": path, **summary}
+
+
+def _slug(label: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
+
+
+def report(
+    dirs: Sequence[str | Path], out: str | Path, frames: int = 3, threshold: float | None = None
+) -> dict[str, Any]:
+    """Write ``index.html``, every figure as PNG, ``summary.md`` and ``summary.csv`` into ``out``."""
+    runs = find_runs(dirs)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    missing = [m for r in runs for m in r.missing]
+    trains = [r for r in runs if r.kind == "train" and not r.table.empty]
+    sweeps = [r for r in runs if r.kind == "sweep" and not r.table.empty]
+    if threshold is None:  # half the best final return reached: a level every method could plausibly reach
+        finals = [_final(r)[0] for r in (trains or sweeps)]
+        threshold = round(0.5 * max((f for f in finals if math.isfinite(f)), default=0.0), 1)
+    made: dict[str, Path] = {}
+    if trains:
+        made["learning curves"] = figures.return_curves(pd.concat([r.table for r in trains]), out / "learning.png")
+    else:
+        missing.append("learning curves: no training run with rows")
+    if sweeps:
+        made["CMA-ES progress"] = figures.cmaes_progress(pd.concat([r.table for r in sweeps]), out / "cmaes.png")
+    else:
+        missing.append("CMA-ES progress: no sweep with generations")
+    basis = next((r.basis for r in runs if r.basis), None)
+    if basis:
+        from coevo.morphology.spectral import SpectralBasis
+
+        made["spectral basis"] = figures.scree_plot(SpectralBasis.load(basis), out / "scree.png")
+    else:
+        missing.append("scree plot: no basis file found (a sweep's basis.npz or a run's design.basis)")
+    designs = {r.label: r.design["groups"] for r in runs if r.design and r.design.get("groups")}
+    if designs:
+        made["evolved triads"] = figures.triad_radar(designs, out / "radar.png")
+    else:
+        missing.append("triad radar: no run has a design yet")
+    gaits = {}
+    for r in runs if frames > 0 else []:
+        shot = _frames(r, frames, out, missing)
+        if shot:
+            gaits[r.label] = shot
+    summary = summary_table(runs, threshold)
+    for label, shot in gaits.items():
+        for k, v in shot["gait"].items():
+            summary.loc[summary["run"] == label, f"gait_{k}"] = v
+    summary.to_csv(out / "summary.csv", index=False)
+    aggregate = _aggregate(summary)
+    md = ["# coevo report", "", "## By method", "", _markdown(aggregate), "", "## By run", "", _markdown(summary)]
+    (out / "summary.md").write_text("\n".join(md) + "\n")
+    page = _html(dirs, made, aggregate, summary, gaits, missing, threshold)
+    (out / "index.html").write_text(page)
+    return {"page": str(out / "index.html"), "figures": {k: str(v) for k, v in made.items()},
+            "frames": {k: str(v["image"]) for k, v in gaits.items()}, "runs": len(runs), "missing": missing,
+            "threshold": threshold}  # fmt: skip
+
+
+def _markdown(df: pd.DataFrame) -> str:
+    cells = df.map(lambda v: f"{v:.4g}" if isinstance(v, float) else str(v))
+    head = "| " + " | ".join(df.columns) + " |\n|" + "---|" * len(df.columns)
+    return head + "\n" + "\n".join("| " + " | ".join(row) + " |" for row in cells.to_numpy().tolist())
+
+
+def _img(path: Path) -> str:
+    data = base64.b64encode(path.read_bytes()).decode()
+    return f'<img src="data:image/png;base64,{data}" alt="{html.escape(path.name)}" style="max-width:100%">'
+
+
+_CAPTIONS = {
+    "learning curves": "RQ1, efficiency: mean episode return against env steps and wall time, mean over seeds.",
+    "CMA-ES progress": "The outer loop: best, mean and median fitness per generation, CMA-ES's step size σ.",
+    "spectral basis": "RQ4, the latent dimension k: explained variance of the spectral basis per component.",
+    "evolved triads": "RQ2 triad synergy and RQ3 symmetry: σ, ν, κ per muscle group of each run's best design.",
+}
+
+
+def _html(dirs: Sequence[str | Path], made: dict[str, Path], aggregate: pd.DataFrame, summary: pd.DataFrame,
+          gaits: dict[str, dict[str, Any]], missing: list[str], threshold: float) -> str:  # fmt: skip
+    parts = [
+        "<!doctype html><html><head><meta charset='utf-8'><title>coevo report</title>",
+        "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}table{border-collapse:collapse;"
+        "font-size:12px}td,th{border:1px solid #ccc;padding:2px 6px}</style></head><body>",
+        "<h1>coevo report</h1>",
+        f"<p>{html.escape(', '.join(map(str, dirs)))} — {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
+        f"return threshold {threshold:g}</p>",
+        "<h2>Summary by method</h2>",
+        aggregate.to_html(index=False, float_format=lambda v: f"{v:.4g}", na_rep="—"),
+        "<h2>Summary by run</h2>",
+        summary.to_html(index=False, float_format=lambda v: f"{v:.4g}", na_rep="—"),
+    ]
+    for name, path in made.items():
+        parts += [f"<h2>{html.escape(name.capitalize())}</h2>", f"<p>{_CAPTIONS[name]}</p>", _img(path)]
+    if gaits:
+        parts.append("<h2>Gaits</h2><p>Each run's best design walking with its controller (side view, the first "
+                     "1.5 s or until it falls), and that rollout's gait metrics.</p>")  # fmt: skip
+        for label, shot in gaits.items():
+            metrics = ", ".join(f"{k} {v:.3g}" for k, v in shot["gait"].items())
+            parts += [f"<h3>{html.escape(label)}</h3>", _img(shot["image"]),
+                      f"<p>{shot['seconds']:.2f} s ({shot['end']}): {html.escape(metrics)}</p>"]  # fmt: skip
+    parts.append("<h2>Missing</h2>")
+    parts.append("<ul>" + "".join(f"<li>{html.escape(m)}</li>" for m in missing) + "</ul>" if missing else
+                 "<p>Nothing: every figure has its data.</p>")  # fmt: skip
+    parts.append("</body></html>")
+    return "\n".join(parts)

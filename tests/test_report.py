@@ -1,0 +1,126 @@
+"""``coevo report`` on tiny real runs (two methods trained a few iterations, a two-generation sweep), partial
+folders, and ``coevo render``'s video."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+import pytest
+from test_sweep import TINY as SWEEP_TINY
+from test_train import TINY as TRAIN_TINY
+
+from coevo.analysis.report import report
+from coevo.cli import main
+from coevo.errors import InputError
+from coevo.experiment import load
+from coevo.rl.train import train
+from coevo.search.driver import sweep
+
+BIN = Path(sys.executable).parent
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, small_basis_file):
+    root = tmp_path_factory.mktemp("runs")
+    for method in ("default", "fixed"):
+        cfg = load(method, [*TRAIN_TINY, "train.iterations=6", f"design.basis={small_basis_file}"])
+        train(cfg, root / "learning" / method)
+    sweep(load("default", [*SWEEP_TINY, f"design.basis={small_basis_file}"]), root / "sweeps" / "debug")
+    return root
+
+
+def _image(path):
+    img = matplotlib.image.imread(path)
+    assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100
+    assert img[..., :3].std() > 0.01  # not a blank canvas
+    return img
+
+
+def test_a_report_has_every_figure_and_the_summary(runs, tmp_path):
+    result = report([runs], tmp_path / "report", frames=0)
+    assert result["runs"] == 4  # two training runs, the sweep, and the sweep's pretrained controller
+    assert set(result["figures"]) == {"learning curves", "CMA-ES progress", "spectral basis", "evolved triads"}
+    for path in result["figures"].values():
+        _image(path)
+    page = Path(result["page"]).read_text()
+    assert page.count("data:image/png;base64,") == 4 and "Summary by method" in page
+    summary = (tmp_path / "report" / "summary.csv").read_text().splitlines()
+    assert len(summary) == 5 and summary[0].startswith("run,kind,method,terrain,seed")
+    md = (tmp_path / "report" / "summary.md").read_text()
+    assert "| train | fixed | walk |" in md and "| sweep | sde | walk |" in md
+    # What is there and complete is not reported missing.
+    assert not [m for m in result["missing"] if "learning" in m or "basis" in m]
+
+
+def test_figures_differ_between_methods(runs, tmp_path):
+    a = report([runs / "learning" / "default"], tmp_path / "sde", frames=0)
+    b = report([runs / "learning" / "fixed"], tmp_path / "fixed", frames=0)
+    ia, ib = _image(a["figures"]["learning curves"]), _image(b["figures"]["learning curves"])
+    assert ia.shape != ib.shape or np.abs(ia - ib).mean() > 1e-3
+    # The fixed body has no design space: its "design" is the unmodified body, a radar of ones.
+    assert "evolved triads" in a["figures"]
+
+
+def test_a_partial_folder_is_reported_with_what_is_missing(runs, tmp_path):
+    partial = tmp_path / "partial"
+    shutil.copytree(runs / "sweeps" / "debug", partial)
+    shutil.rmtree(partial / "generations")
+    (partial / "best_design.json").unlink()
+    shutil.rmtree(partial / "controller")
+    result = report([partial], tmp_path / "out", frames=0)
+    missing = " ".join(result["missing"])
+    assert "no generations rows yet" in missing and "no best_design.json yet" in missing
+    assert "learning curves: no training run" in missing and "CMA-ES progress: no sweep with generations" in missing
+    assert Path(result["page"]).is_file() and "spectral basis" in result["figures"]  # the sweep's basis.npz
+
+
+def test_an_empty_or_foreign_folder_is_a_clear_error(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "foreign" / "data").mkdir(parents=True)
+    (tmp_path / "foreign" / "data" / "x.parquet").write_bytes(b"not ours")
+    for d in ("empty", "foreign"):
+        with pytest.raises(InputError, match="no coevo run below it"):
+            report([tmp_path / d], tmp_path / "out")
+    assert main(["report", str(tmp_path / "nowhere")]) == 2
+    assert "no such folder" in capsys.readouterr().err
+
+
+def _env():
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}  # the CLI picks headless EGL itself
+    return env | {"PATH": f"{BIN}{os.pathsep}{env.get('PATH', '')}"}
+
+
+def test_render_writes_a_video_of_the_expected_frames_and_size(runs, tmp_path):
+    import imageio.v3 as iio
+
+    out = tmp_path / "walk.mp4"
+    cmd = [str(BIN / "coevo"), "render", str(runs / "sweeps" / "debug" / "shared"), "--design",
+           str(runs / "sweeps" / "debug" / "best_design.json"), "--seconds", "0.4", "--fps", "20", "--width", "160",
+           "--height", "120", "--out", str(out), "--json"]  # fmt: skip
+    done = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    frames = list(iio.imiter(out, plugin="FFMPEG"))
+    assert len(frames) == result["frames"] >= 1 and frames[0].shape == (120, 160, 3)
+    # 0.4 s at 20 fps: 8 frames, fewer only if the body fell first.
+    assert result["frames"] == 8 if result["end"] == "time up" else 1 <= result["frames"] <= 8
+    assert result["fps"] == pytest.approx(20) and np.std(frames[0]) > 1
+    assert set(result["gait"]) >= {"speed", "step_frequency", "symmetry"}
+
+
+def test_a_report_embeds_frames_of_each_runs_best_design(runs, tmp_path):
+    out = tmp_path / "with-frames"
+    cmd = [str(BIN / "coevo"), "report", str(runs / "sweeps"), "--out", str(out), "--frames", "2", "--json"]
+    done = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert len(result["frames"]) == 2  # the sweep (shared controller + best design) and its pretrained controller
+    for path in result["frames"].values():
+        strip = _image(path)
+        assert strip.shape[1] >= 320  # frames side by side
+    assert "<h2>Gaits</h2>" in Path(result["page"]).read_text()
