@@ -241,6 +241,11 @@ def cmd_bench(args: argparse.Namespace) -> None:
         from coevo.rl.bench import run_train_bench
 
         figures, text = run_train_bench(_config(args), args.iterations, args.rounds or 2, args.naive_envs)
+    elif args.what == "render":
+        from coevo.rl.render import run_render_bench
+
+        _offscreen_gl()
+        figures, text = run_render_bench(args.seconds, args.width, args.height)
     elif args.what == "sweep":
         from coevo.search.bench import run_sweep_bench
 
@@ -429,6 +434,14 @@ def _common(p: argparse.ArgumentParser, config: bool = True) -> None:
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object on stdout")
 
 
+def _body_args(p: argparse.ArgumentParser) -> None:
+    """A controller and a body, as :func:`_body` reads them (``coevo eval``, ``coevo render``)."""
+    p.add_argument("checkpoint", help="a checkpoint file, or a run folder (its newest checkpoint; a sweep's shared/)")
+    p.add_argument("--design", help="JSON file with 'z' (learned_design.json, best_design.json) or per-muscle 'triads'")
+    p.add_argument("--z", help="latent design values separated by commas")
+    p.add_argument("--terrain", help="walk | rough | hilly | stair (default: the checkpoint's)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = argparse.ArgumentParser(prog="coevo", description=__doc__.splitlines()[0])
@@ -478,26 +491,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=3, help="frames of each run's best design walking (0: none)")
     p.add_argument("--threshold", type=float, help="return for the env-steps-to-threshold column (default: half "
                    "the best final return)")  # fmt: skip
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    _common(p, config=False)
 
     p = add("render", cmd_render, "offscreen video of a controller walking with a body, with its gait metrics")
-    p.add_argument("checkpoint", help="a coevo train checkpoint, or a run folder (its newest)")
-    p.add_argument("--design", help="a design JSON (learned_design.json, best_design.json)")
-    p.add_argument("--z", help="a latent, comma-separated")
-    p.add_argument("--terrain", help="walk | rough | hilly | stair (default: the checkpoint's)")
+    _body_args(p)
     p.add_argument("--seconds", type=float, default=5.0, help="length of the rollout (it stops at a fall)")
     p.add_argument("--fps", type=float, default=25.0, help="frames per second of the video")
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
     p.add_argument("--seed", type=int, default=0, help="the env's seed (its terrain)")
     p.add_argument("--out", help="video file, .mp4 or .gif (default: <run>/render-<terrain>-seed<seed>.mp4)")
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    _common(p, config=False)
 
     p = add("eval", cmd_eval, "deterministic evaluation of a trained controller on a body")
-    p.add_argument("checkpoint", help="a checkpoint file, or a run folder (its newest checkpoint)")
-    p.add_argument("--design", help="JSON file with 'z' (e.g. learned_design.json) or per-muscle 'triads'")
-    p.add_argument("--z", help="latent design values separated by commas")
-    p.add_argument("--terrain", help="walk | rough | hilly | stair (default: the checkpoint's)")
+    _body_args(p)
     p.add_argument("--episodes", type=int, default=8, help="episodes, env i seeded seed + i")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.add_argument("--in-myosuite", action="store_true", help="run the episodes in MyoSuite's own gym env instead")
@@ -512,8 +519,8 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--list", action="store_true", help="list the shipped configs")
 
-    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim`, `coevo bench train`, `coevo bench sweep`")
-    p.add_argument("what", choices=["sim", "train", "sweep"], help="what to benchmark")
+    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim | train | sweep | render`")
+    p.add_argument("what", choices=["sim", "train", "sweep", "render"], help="what to benchmark")
     p.add_argument("--rounds", type=int, help="rounds over all rows; each row keeps its best (sim: 3, train: 2)")
     g = p.add_argument_group("sim")
     g.add_argument("--envs", type=int, nargs="+", default=[1, 16, 64], help="batch sizes N")
@@ -525,6 +532,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--naive-envs", type=int, default=16, help="MyoSuite envs of the naive loop")
     g = p.add_argument_group("sweep (the config's sweep section; --seconds for raw mj_step)")
     g.add_argument("--generations", type=int, default=3, help="generations per sweep, the first a warm-up")
+    g = p.add_argument_group("render (--seconds per measurement)")
+    g.add_argument("--width", type=int, default=640)
+    g.add_argument("--height", type=int, default=480)
     _common(p)
     return parser
 

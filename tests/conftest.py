@@ -13,6 +13,10 @@ os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
 os.environ.setdefault("MUJOCO_GL", "disable")
 # Every Ray port on 127.0.0.1 (Ray reads this when imported): tests send traffic to no other address.
 os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+# Ray's token file goes to the tests' folder, never the user's ~/.ray: one for the whole session (set before any
+# fixture, module-scoped ones included, starts Ray), as Ray caches the token in the process.
+os.environ["RAY_AUTH_TOKEN_PATH"] = str(_SCRATCH / "ray" / "auth_token")
+os.environ.pop("RAY_ADDRESS", None)  # a user's cluster must not receive the tests' sweeps
 
 import pytest  # noqa: E402
 
@@ -23,13 +27,6 @@ from coevo.sim.myoleg import load_model  # noqa: E402
 @pytest.fixture(scope="session")
 def scratch() -> Path:
     return _SCRATCH
-
-
-@pytest.fixture(autouse=True)
-def ray_token(scratch, monkeypatch):
-    # Ray's token file goes to the tests' folder, never the user's ~/.ray; one per session, as Ray caches it.
-    monkeypatch.setenv("RAY_AUTH_TOKEN_PATH", str(scratch / "ray" / "auth_token"))
-    monkeypatch.delenv("RAY_ADDRESS", raising=False)
 
 
 @pytest.fixture

@@ -124,3 +124,16 @@ def test_a_report_embeds_frames_of_each_runs_best_design(runs, tmp_path):
         strip = _image(path)
         assert strip.shape[1] >= 320  # frames side by side
     assert "<h2>Gaits</h2>" in Path(result["page"]).read_text()
+
+
+def test_the_readme_pandas_session_runs_on_a_real_sweep(runs, tmp_path, monkeypatch, capsys):
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## Analysis with pandas", 1)[1]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    line = 'sweep = "results/default-sweep"'
+    assert line in code  # the snippet names the folder on this line; the test points it at its own sweep
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code.replace(line, f'sweep = "{runs / "sweeps" / "debug"}"'), "README.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert "fine-tuning adds" in out and "gait_speed" in out
+    assert (tmp_path / "fitness.png").stat().st_size > 1000

@@ -8,6 +8,7 @@ an offscreen OpenGL, chosen by ``MUJOCO_GL`` when MuJoCo is imported: ``egl`` (a
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -141,3 +142,61 @@ def render(
     os.replace(tmp, out)  # a finished video under the real name, never a truncated one
     summary["video"] = str(out)
     return summary
+
+
+def run_render_bench(seconds: float = 2.0, width: int = 640, height: int = 480) -> tuple[dict[str, Any], str]:
+    """``coevo bench render``: MuJoCo's bare renderer (the ceiling) against ``coevo render``, in one run.
+
+    The bare renderer draws the standing keyframe again and again; ``coevo render`` simulates a controller (fresh
+    random weights on the unmodified body, so it may fall: the rollout is repeated until ``seconds`` of work) and
+    encodes an MP4. Both at ``width`` × ``height``; reported as frames per second of wall time.
+    """
+    import platform
+    import tempfile
+    import time
+
+    import torch
+
+    from coevo.experiment import ExperimentConfig
+    from coevo.morphology.spaces import make_space
+    from coevo.rl.evaluate import build_models
+    from coevo.sim.myoleg import load_model
+
+    check_gl()
+    model = load_model()
+    model.vis.global_.offwidth, model.vis.global_.offheight = max(width, 640), max(height, 480)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_forward(model, data)
+    renderer = mujoco.Renderer(model, height, width)
+    renderer.update_scene(data)
+    renderer.render()  # the first frame builds the context and uploads the meshes
+    count, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        renderer.update_scene(data)
+        renderer.render()
+        count += 1
+    bare = count / (time.perf_counter() - start)
+    renderer.close()
+    cfg = ExperimentConfig()
+    torch.manual_seed(0)
+    actor, _ = build_models(cfg)
+    space = make_space(
+        dataclasses.replace(cfg.design, space="fixed"), [model.actuator(i).name for i in range(model.nu)]
+    )
+    ctl = Controller(actor, cfg, space, None, "random weights", 0)
+    triads = space.decode(np.zeros(0)).triads
+    frames_done, start = 0, time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="coevo-bench-render-") as tmp:
+        while time.perf_counter() - start < seconds:
+            frames_done += render(ctl, triads, "walk", Path(tmp) / "v.mp4", 2.0, 25.0, width, height)["frames"]
+    ours = frames_done / (time.perf_counter() - start)
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, MUJOCO_GL={os.environ.get('MUJOCO_GL')}"
+    figures = {"machine": machine, "width": width, "height": height, "bare_renderer_fps": bare,
+               "coevo_render_fps": ours, "ratio": ours / bare}  # fmt: skip
+    text = "\n".join([
+        f"bench render ({machine}), {width}x{height}:",
+        f"  MuJoCo Renderer alone (static scene)   {bare:8.1f} frames/s",
+        f"  coevo render (simulate + draw + MP4)   {ours:8.1f} frames/s   {ours / bare:.2f} x the bare renderer",
+    ])  # fmt: skip
+    return figures, text
