@@ -217,3 +217,20 @@ def test_a_sweep_starts_from_a_train_runs_design_policy_mean(small_basis_file, t
     assert np.abs(z).sum() > 0  # the design policy moved, so this is not the default z = 0
     with pytest.raises(Exception, match="another design space"):
         _start_z(load("direct", [*TINY, f"sweep.start={tmp_path / 'run'}"]), design_space(load("direct")))
+
+
+def test_a_worker_that_cannot_start_stops_the_sweep_with_its_error(small_basis_file, tmp_path):
+    # A node whose install is broken: here every worker process gets an environment in which MuJoCo cannot import.
+    import ray
+
+    from coevo.search.driver import WorkerStartError
+
+    cluster.start(None, num_cpus=2)  # the loopback settings and the token file, as a sweep makes them
+    ray.shutdown()  # then the same local Ray again, with the broken environment for its workers
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=200 * 1024**2,
+             runtime_env={"env_vars": {"MUJOCO_GL": "no-such-backend"}})  # fmt: skip
+    start = time.time()
+    with pytest.raises(WorkerStartError, match="sweep worker .* could not start: .*MUJOCO_GL"):
+        sweep(tiny(small_basis_file, "sweep.pretrain_iterations=0"), tmp_path / "broken")
+    assert time.time() - start < 120  # stopped, not restarting the worker forever
+    assert not ray.is_initialized()
