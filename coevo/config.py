@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
@@ -172,11 +172,16 @@ def _set_dotted(tree: dict[str, Any], dotted: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
-def load_config(cls: type[T], path: str | Path | Location | None = None, overrides: Iterable[str] = ()) -> T:
+def load_config(
+    cls: type[T],
+    path: str | Path | Location | None = None,
+    overrides: Iterable[str] = (),
+    migrate: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+) -> T:
     """Load ``cls`` from a YAML file (or its defaults) and apply ``key=value`` overrides.
 
     Override values are parsed as YAML, so ``basis.samples=2000`` sets an integer and
-    ``design.params=[sigma]`` a list.
+    ``design.params=[sigma]`` a list. ``migrate`` turns a file an earlier version wrote into today's keys first.
     """
     tree: dict[str, Any] = {}
     if path is not None:
@@ -190,6 +195,8 @@ def load_config(cls: type[T], path: str | Path | Location | None = None, overrid
         if loaded is not None and not isinstance(loaded, dict):
             raise ConfigError(f"config file {path}: expected a mapping at the top level")
         tree = loaded or {}
+        if migrate is not None:
+            tree = migrate(tree)
     for item in overrides:
         if "=" not in item:
             raise ConfigError(f"override '{item}': expected key=value")

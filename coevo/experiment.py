@@ -6,9 +6,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-from coevo.config import ConfigError, load_config, option, section
+from coevo.config import ConfigError, from_dict, load_config, option, section
 from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
 from coevo.sim.batch import SimConfig
@@ -199,6 +199,23 @@ def load(path: str | Path | None = None, overrides: Iterable[str] = ()) -> Exper
     Keys the file leaves out keep their defaults, so a config only needs what it changes.
     """
     return load_config(ExperimentConfig, resolve_config(path), overrides)
+
+
+def upgrade_stored(tree: dict[str, Any]) -> dict[str, Any]:
+    """A config as an earlier coevo stored it (a checkpoint's, a run's ``config.yaml``), in today's keys and types.
+
+    Only meanings that moved are carried over, so an old run still loads: ``train.learn_threads: null`` meant
+    "as many as ``sim.threads``" before it became an integer.
+    """
+    train, sim = tree.get("train") or {}, tree.get("sim") or {}
+    if "learn_threads" in train and train["learn_threads"] is None:
+        tree = {**tree, "train": {**train, "learn_threads": sim.get("threads", SimConfig().threads)}}
+    return tree
+
+
+def stored_config(tree: dict[str, Any]) -> ExperimentConfig:
+    """An :class:`ExperimentConfig` from a stored config tree (see :func:`upgrade_stored`), validated."""
+    return from_dict(ExperimentConfig, upgrade_stored(tree))
 
 
 def make_env(cfg: ExperimentConfig, device: str = "cpu") -> MyoLegVecEnv:

@@ -354,3 +354,31 @@ def test_learning_curves_plot(sde_run, tmp_path):
 
     path = learning_curves(store.load(sde_run[0], "training"), tmp_path / "curves.png")
     assert path.read_bytes()[:4] == b"\x89PNG" and path.stat().st_size > 10_000
+
+
+def test_runs_stored_by_an_earlier_coevo_still_load(sde_run, tmp_path):
+    # Before train.learn_threads became an integer, null meant "as many as sim.threads"; such runs must still load.
+    import shutil
+
+    import torch
+    import yaml
+
+    from coevo.rl.evaluate import load_controller
+    from coevo.rl.train import resume_config
+
+    run, _ = sde_run
+    old = tmp_path / "old"
+    shutil.copytree(run, old)
+    ckpt = sorted(old.glob("model_*.pt"))[-1]
+    data = torch.load(ckpt, weights_only=True)
+    data["coevo"]["meta"]["config"]["train"]["learn_threads"] = None
+    torch.save(data, ckpt)
+    conf = yaml.safe_load((old / "config.yaml").read_text())
+    conf["train"]["learn_threads"] = None
+    (old / "config.yaml").write_text(yaml.safe_dump(conf))
+    threads = conf["sim"]["threads"]
+    assert load_controller(ckpt).cfg.train.learn_threads == threads
+    assert resume_config(old).train.learn_threads == threads
+    # A new config still may not say null: the key is an integer now.
+    with pytest.raises(ConfigError, match="train.learn_threads"):
+        load("default", ["train.learn_threads=null"])

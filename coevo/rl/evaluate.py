@@ -20,9 +20,8 @@ import torch
 from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 
-from coevo.config import from_dict
 from coevo.errors import InputError
-from coevo.experiment import ExperimentConfig
+from coevo.experiment import ExperimentConfig, stored_config
 from coevo.location import Location
 from coevo.morphology.spaces import DesignSpace
 from coevo.results.store import write_part
@@ -81,7 +80,7 @@ def load_controller(path: str | Path) -> Controller:
 
     data = checkpoint.read(path)
     meta = data["coevo"]["meta"]
-    cfg = from_dict(ExperimentConfig, meta["config"])
+    cfg = stored_config(meta["config"])
     space = design_space(cfg)  # a spectral space re-reads design.basis: it must be the basis trained with
     checkpoint.check_compatible(meta, run_meta(cfg, space), data["path"])
     actor, _ = build_models(cfg)

@@ -24,7 +24,7 @@ import yaml
 
 from coevo import __version__
 from coevo.config import ConfigError, load_config, to_dict, write_config
-from coevo.experiment import ExperimentConfig, make_env, method_name
+from coevo.experiment import ExperimentConfig, make_env, method_name, upgrade_stored
 from coevo.location import Location, is_uri
 from coevo.morphology.spaces import DesignSpace, make_space
 from coevo.results.store import REWARD_TERMS, TableWriter
@@ -153,8 +153,8 @@ def resume_config(run_dir: str | Path, overrides: Iterable[str] = ()) -> Experim
     path = Location.of(run_dir) / "config.yaml"
     if not path.is_file():
         raise ConfigError(f"--resume {run_dir}: no config.yaml there (not a coevo run folder)")
-    stored = load_config(ExperimentConfig, path)
-    cfg = load_config(ExperimentConfig, path, overrides)
+    stored = load_config(ExperimentConfig, path, migrate=upgrade_stored)
+    cfg = load_config(ExperimentConfig, path, overrides, migrate=upgrade_stored)
     changed = [k for k, v in _flat(to_dict(cfg)).items() if _flat(to_dict(stored))[k] != v]
     frozen = [k for k in changed if k not in RESUMABLE_KEYS]
     if frozen:
