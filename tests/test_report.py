@@ -50,9 +50,11 @@ def test_a_report_has_every_figure_and_the_summary(runs, tmp_path):
     page = Path(result["page"]).read_text()
     assert page.count("data:image/png;base64,") == 4 and "Summary by method" in page
     summary = (tmp_path / "report" / "summary.csv").read_text().splitlines()
-    assert len(summary) == 5 and summary[0].startswith("run,kind,method,terrain,seed")
+    assert len(summary) == 5 and summary[0].startswith("run,kind,experiment,method,terrain,seed")
     md = (tmp_path / "report" / "summary.md").read_text()
-    assert "| train | fixed | walk |" in md and "| sweep | sde | walk |" in md
+    assert "| train | fixed | fixed | walk | 6 |" in md and "| sweep | sweep-sde | sde | walk | 2 |" in md
+    # The sweep's 2-iteration pretraining is not averaged with the 6-iteration sde run.
+    assert "| train | sde | sde | walk | 2 | 1 |" in md and "| train | sde | sde | walk | 6 | 1 |" in md
     # What is there and complete is not reported missing.
     assert not [m for m in result["missing"] if "learning" in m or "basis" in m]
 
@@ -123,7 +125,8 @@ def test_a_report_embeds_frames_of_each_runs_best_design(runs, tmp_path):
     for path in result["frames"].values():
         strip = _image(path)
         assert strip.shape[1] >= 320  # frames side by side
-    assert "<h2>Gaits</h2>" in Path(result["page"]).read_text()
+    page = Path(result["page"]).read_text()
+    assert "<h2>Gaits</h2>" in page and page.count("data:image/jpeg;base64,") == 2
 
 
 def test_the_readme_pandas_session_runs_on_a_real_sweep(runs, tmp_path, monkeypatch, capsys):

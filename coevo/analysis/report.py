@@ -149,7 +149,8 @@ def summary_table(runs: Sequence[Run], threshold: float) -> pd.DataFrame:
         t = run.table
         has = not t.empty
         rows.append({
-            "run": run.label, "kind": run.kind, "method": run.method if has else "?",
+            "run": run.label, "kind": run.kind, "experiment": t["experiment"].iloc[0] if has else "?",
+            "method": run.method if has else "?",
             "terrain": t["terrain"].iloc[0] if has else "?", "seed": int(t["seed"].iloc[0]) if has else -1,
             "iterations_or_generations": int(len(t)), "env_steps": int(t["env_steps"].max()) if has else 0,
             "wall_min": float(t["wall_s"].max() / 60) if has else math.nan,
@@ -160,10 +161,15 @@ def summary_table(runs: Sequence[Run], threshold: float) -> pd.DataFrame:
 
 
 def _aggregate(summary: pd.DataFrame) -> pd.DataFrame:
-    """Per (kind, method, terrain): seeds, final return mean ± spread over seeds, best design."""
-    g = summary.groupby(["kind", "method", "terrain"], sort=True)
-    return g.agg(seeds=("seed", "nunique"), final_return=("final_return", "mean"),
-                 spread_over_seeds=("final_return", lambda x: float(np.std(x, ddof=0))),
+    """Runs that differ only in their seed, together: final return mean ± spread over them, best design.
+
+    Runs are together when kind, experiment, method, terrain and budget (iterations or generations) agree, so a
+    sweep's short pretraining never averages with a long learning run of the same method.
+    """
+    keys = ["kind", "experiment", "method", "terrain", "iterations_or_generations"]
+    g = summary.groupby(keys, sort=True)
+    return g.agg(runs=("run", "count"), seeds=("seed", "nunique"), final_return=("final_return", "mean"),
+                 spread_over_runs=("final_return", lambda x: float(np.std(x, ddof=0))),
                  env_steps=("env_steps", "max"), best_fitness=("best_fitness", "max")).reset_index()  # fmt: skip
 
 
@@ -186,8 +192,8 @@ def _frames(run: Run, n: int, out: Path, missing: list[str]) -> dict[str, Any] |
         return None
     import matplotlib.image
 
-    path = out / f"frames-{_slug(run.label)}.png"
-    matplotlib.image.imsave(path, np.concatenate(images, axis=1))
+    path = out / f"frames-{_slug(run.label)}.jpg"  # photographs: JPEG is a tenth of PNG's size
+    matplotlib.image.imsave(path, np.concatenate(images, axis=1), pil_kwargs={"quality": 85})
     return {"image": path, **summary}
 
 
@@ -257,7 +263,8 @@ def _markdown(df: pd.DataFrame) -> str:
 
 def _img(path: Path) -> str:
     data = base64.b64encode(path.read_bytes()).decode()
-    return f'<img src="data:image/png;base64,{data}" alt="{html.escape(path.name)}" style="max-width:100%">'
+    mime = "image/jpeg" if path.suffix == ".jpg" else "image/png"
+    return f'<img src="data:{mime};base64,{data}" alt="{html.escape(path.name)}" style="max-width:100%">'
 
 
 _CAPTIONS = {

@@ -112,19 +112,25 @@ def _rolling(values: pd.Series, window: int) -> np.ndarray:
 def return_curves(training: pd.DataFrame, path: str | Path, window: int = 20) -> Path:
     """Return against env steps and against wall time per (method, terrain): mean over seeds, band min–max.
 
-    Each run's return (rolling mean over ``window`` iterations) is interpolated onto a common grid up to the
-    shortest run of its group, so seeds of different lengths average where all of them have data.
+    Runs are averaged together when they differ only in their seed: same experiment, method, terrain and number of
+    iterations (a sweep's short pretraining is its own line, not a seed of a long run). Each run's return (rolling
+    mean over ``window`` iterations) is interpolated onto a common grid up to the group's shortest run.
     """
     if training.empty:
         raise ValueError("return_curves: the training table is empty")
+    iterations = training.groupby("run_id")["iteration"].transform("max") + 1
+    training = training.assign(_iterations=iterations)
+    keys = ["experiment", "method", "terrain", "_iterations"]
+    several = training.groupby(["method", "terrain"])["_iterations"].nunique().max() > 1
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for (method, terrain), group in training.groupby(["method", "terrain"], sort=True):
+    for (_, method, terrain, its), group in training.groupby(keys, sort=True):
         runs = [r.sort_values("iteration") for _, r in group.groupby("run_id")]
         for ax, xcol, scale in zip(axes, ("env_steps", "wall_s"), (1e6, 60.0), strict=True):
             end = min(r[xcol].max() for r in runs)
             grid = np.linspace(min(r[xcol].min() for r in runs), end, 200)
             ys = np.array([np.interp(grid, r[xcol], _rolling(r["return_mean"].ffill(), window)) for r in runs])
-            label = f"{method} on {terrain}" + (f" ({len(runs)} seeds)" if len(runs) > 1 else "")
+            label = f"{method} on {terrain}" + (f", {its} iterations" if several else "")
+            label += f" ({group['seed'].nunique()} seeds)" if len(runs) > 1 else ""
             line = ax.plot(grid / scale, ys.mean(axis=0), label=label)[0]
             if len(runs) > 1:
                 ax.fill_between(grid / scale, ys.min(axis=0), ys.max(axis=0), color=line.get_color(), alpha=0.2)
