@@ -158,3 +158,37 @@ def test_make_sweep_refuses_a_relative_output_for_a_cluster(job_config):
     make = ["make", "-s", "--no-print-directory", "sweep", f"CONFIG={job_config}", "OUT=results/x"]
     run = subprocess.run(make, cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
     assert run.returncode != 0 and "OUT must be an absolute path or a URI" in run.stdout + run.stderr
+
+
+def test_a_sweep_submitted_to_a_two_node_cluster_runs_on_both_nodes(job_config, tmp_path, monkeypatch):
+    # Two nodes on loopback (ray.cluster_utils.Cluster) answer the job API once each node's dashboard agent has a
+    # port of its own: with the default one, the second node's agent cannot bind and submissions get "No available
+    # agent to submit job".
+    from ray.cluster_utils import Cluster
+
+    from coevo.search import cluster as coevo_cluster
+
+    monkeypatch.setenv("PATH", f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}")  # the job's `coevo`
+    token = Path(os.environ["RAY_AUTH_TOKEN_PATH"])  # the session's token (conftest), the client's too
+    if not token.is_file():
+        token.parent.mkdir(parents=True, exist_ok=True)
+        token.write_text(secrets.token_hex(32))
+    dash = _free_port()
+    c = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": True,
+                "dashboard_host": "127.0.0.1", "dashboard_port": dash,
+                "dashboard_agent_listen_port": _free_port()})  # fmt: skip
+    try:
+        c.add_node(num_cpus=1, dashboard_agent_listen_port=_free_port())
+        c.wait_for_nodes()
+        out = tmp_path / "two-nodes"
+        env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_ADDRESS": f"http://127.0.0.1:{dash}"}
+        cmd = [str(BIN / "coevo"), "sweep", "--submit", "--config", str(job_config), "--out", str(out),
+               "--set", "sweep.generations=1", "--set", "sweep.population=4"]  # fmt: skip
+        done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stdout + done.stderr
+        got, cand = keys(out)
+        assert got == [(0, i) for i in range(4)]
+        assert cand.node.nunique() == 2  # a worker on each node, through the same submission path
+    finally:
+        coevo_cluster.stop()
+        c.shutdown()
