@@ -38,6 +38,7 @@ bench: $(STAMP)
 	$(VENV)/bin/coevo bench sim
 	$(VENV)/bin/coevo bench train
 	$(VENV)/bin/coevo bench sweep
+	$(VENV)/bin/coevo bench render
 
 basis: $(STAMP)
 	$(VENV)/bin/coevo basis
