@@ -259,6 +259,12 @@ def cmd_bench(args: argparse.Namespace) -> None:
     _emit(args, figures, text)
 
 
+def _check_resume(args: argparse.Namespace) -> None:
+    """``--resume DIR`` runs the folder's own config: ``--config`` and ``--out`` would be ignored, so refuse them."""
+    if args.config or args.out:
+        raise ConfigError(f"--resume DIR continues that {args.command} with its own config: drop --config and --out")
+
+
 def _run_folder(
     args: argparse.Namespace, default: Callable[[ExperimentConfig], Path]
 ) -> tuple[ExperimentConfig, str | Path]:
@@ -269,10 +275,7 @@ def _run_folder(
     if args.resume:
         from coevo.rl.train import resume_config
 
-        if args.config or args.out:
-            raise ConfigError(
-                f"--resume DIR continues that {args.command} with its own config: drop --config and --out"
-            )
+        _check_resume(args)
         return resume_config(args.resume, args.set or ()), args.resume
     cfg = _config(args)
     return cfg, args.out if args.out else default(cfg)
@@ -403,8 +406,8 @@ def cmd_sweep(args: argparse.Namespace) -> None:
 
         if args.local:
             raise ConfigError("--submit sends the sweep to a cluster; --local runs it here: choose one")
-        if args.resume and (args.config or args.out):
-            raise ConfigError("--resume DIR continues that sweep with its own config: drop --config and --out")
+        if args.resume:
+            _check_resume(args)
         cfg = None if args.resume else _config(args)
         overrides = tuple(args.set or ()) if args.resume else ()
         raise SystemExit(submit(cfg, args.out, args.address, args.resume, overrides, stream=sys.stderr))

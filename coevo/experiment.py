@@ -128,12 +128,6 @@ class SweepConfig:
     attempts: int = option(2, "tries per candidate when its worker dies, before it is recorded failed", ge=1)
     experiment: str | None = option(None, "results/<experiment>/<run>/ (default: sweep-<method>)")
 
-    def total_generations(self, per_candidate_steps: int) -> int:
-        """Generations the budget allows: ``generations``, or ``env_steps`` worth of candidates."""
-        if self.env_steps is None:
-            return self.generations
-        return max(1, -(-self.env_steps // (per_candidate_steps * self.population)))
-
 
 @dataclass(frozen=True)
 class ExperimentConfig:

@@ -24,10 +24,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from coevo.config import load_config
 from coevo.errors import InputError
+from coevo.experiment import ExperimentConfig, upgrade_stored
 from coevo.location import Location
 from coevo.results import figures
 from coevo.results.store import load
+from coevo.rl import checkpoint
 
 TABLE_OF_KIND = {"train": "training", "sweep": "generations"}
 
@@ -97,18 +100,19 @@ def _read_run(kind: str, folder: Location, label: str) -> Run:
         if (folder / "basis.npz").is_file() and folder.local is not None:
             run.basis = str(folder.local / "basis.npz")
     ckpt_folder = folder if kind == "train" else folder / "shared"
-    local = ckpt_folder.local
-    found = sorted(local.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1])) if local else []
+    found = checkpoint.checkpoints(ckpt_folder.local) if ckpt_folder.local else []
     if found:
         run.checkpoint = str(found[-1])
     else:
         missing.append(f"{label}: no local checkpoint (frames need one)")
     if kind == "train" and (folder / "config.yaml").is_file():
-        import yaml
-
-        basis = (yaml.safe_load((folder / "config.yaml").read_text()) or {}).get("design", {}).get("basis")
-        if basis and Path(basis).is_file():
-            run.basis = basis
+        try:
+            basis = load_config(ExperimentConfig, folder / "config.yaml", migrate=upgrade_stored).design.basis
+        except InputError as err:
+            missing.append(f"{label}: its config.yaml does not load ({err})")
+        else:
+            if Path(basis).is_file():
+                run.basis = basis
     return run
 
 

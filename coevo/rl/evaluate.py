@@ -222,18 +222,21 @@ def record_evaluation(
     cfg = controller.cfg
     run = Path(controller.path).parent
     nan = float("nan")
+    # What every row of this evaluation shares, computed once (code_version asks git).
+    shared = {
+        "experiment": cfg.train.experiment or method_name(cfg), "run_id": run.name, "method": method_name(cfg),
+        "terrain": result["terrain"], "seed": cfg.train.seed, "checkpoint": Path(controller.path).name,
+        "iteration": controller.iteration, "design": result["design"], "simulator": result["simulator"],
+        "z": [] if z is None else np.asarray(z, float).tolist(), "code_version": code_version(),
+        "config_hash": config_hash(cfg),
+    }  # fmt: skip
     rows = []
     for k, e in enumerate(result["per_episode"]):
         gait = e.get("gait") or {}
         rows.append({
-            "experiment": cfg.train.experiment or method_name(cfg), "run_id": run.name, "method": method_name(cfg),
-            "terrain": result["terrain"], "seed": cfg.train.seed, "checkpoint": Path(controller.path).name,
-            "iteration": controller.iteration, "design": result["design"], "simulator": result["simulator"],
-            "episode": k, "episode_seed": int(e["seed"]), "z": [] if z is None else np.asarray(z, float).tolist(),
-            "return": e["return"], "length": e["length"], "fell": e["fell"],
-            "diverged": int(result["diverged"]) if k == 0 else 0,
+            **shared, "episode": k, "episode_seed": int(e["seed"]), "return": e["return"], "length": e["length"],
+            "fell": e["fell"], "diverged": int(result["diverged"]) if k == 0 else 0,
             **{f"gait_{m}": float(gait.get(m, nan)) for m in GAIT_METRICS},
-            "code_version": code_version(), "config_hash": config_hash(cfg),
         })  # fmt: skip
     body = hashlib.sha1(np.ascontiguousarray(triads, dtype=float).tobytes()).hexdigest()[:8]
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())

@@ -158,8 +158,8 @@ def run_render_bench(seconds: float = 2.0, width: int = 640, height: int = 480) 
     import torch
 
     from coevo.experiment import ExperimentConfig
-    from coevo.morphology.spaces import make_space
     from coevo.rl.evaluate import build_models
+    from coevo.rl.train import design_space
     from coevo.sim.myoleg import load_model
 
     check_gl()
@@ -181,9 +181,7 @@ def run_render_bench(seconds: float = 2.0, width: int = 640, height: int = 480) 
     cfg = ExperimentConfig()
     torch.manual_seed(0)
     actor, _ = build_models(cfg)
-    space = make_space(
-        dataclasses.replace(cfg.design, space="fixed"), [model.actuator(i).name for i in range(model.nu)]
-    )
+    space = design_space(dataclasses.replace(cfg, design=dataclasses.replace(cfg.design, space="fixed")))
     ctl = Controller(actor, cfg, space, None, "random weights", 0)
     triads = space.decode(np.zeros(0)).triads
     frames_done, start = 0, time.perf_counter()

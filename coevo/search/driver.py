@@ -40,7 +40,7 @@ from coevo.rl import checkpoint
 from coevo.rl.evaluate import build_models
 from coevo.rl.train import code_version, config_hash, design_space, run_meta, stamped_run_dir, train
 from coevo.search import cluster
-from coevo.search.worker import CandidateWorker, Weights, to_numpy
+from coevo.search.worker import CandidateWorker, Weights, to_numpy, to_tensors
 from coevo.sim.gait import METRICS as GAIT_METRICS
 
 STATE = "sweep_state.pt"
@@ -148,19 +148,24 @@ class _State:
     best: dict[str, Any] | None
 
 
+def _save_torch(path: Location, blob: dict[str, Any]) -> Location:
+    """``torch.save`` of ``blob`` to ``path`` (a local file or an object), written whole."""
+    buf = io.BytesIO()
+    torch.save(blob, buf)
+    return path.write_bytes(buf.getvalue())
+
+
 def _save_state(run_dir: Location, state: _State) -> None:
     blob = {
         "format": STATE_FORMAT,
         "generation": state.generation,
         "cma": torch.frombuffer(bytearray(pickle.dumps(state.es)), dtype=torch.uint8) if state.es else None,
-        "weights": {n: {k: torch.as_tensor(np.array(v)) for k, v in m.items()} for n, m in state.weights.items()},
+        "weights": {n: to_tensors(m) for n, m in state.weights.items()},
         "env_steps": state.env_steps,
         "wall_s": state.wall_s,
         "best": json.dumps(state.best),
     }
-    buf = io.BytesIO()
-    torch.save(blob, buf)
-    (run_dir / STATE).write_bytes(buf.getvalue())
+    _save_torch(run_dir / STATE, blob)
 
 
 def save_shared(run_dir: Location, meta: dict[str, Any], weights: Weights, generation: int) -> Location:
@@ -170,15 +175,13 @@ def save_shared(run_dir: Location, meta: dict[str, Any], weights: Weights, gener
     newest is kept.
     """
     blob = {
-        "actor_state_dict": {k: torch.as_tensor(np.array(v)) for k, v in weights["actor"].items()},
-        "critic_state_dict": {k: torch.as_tensor(np.array(v)) for k, v in weights["critic"].items()},
+        "actor_state_dict": to_tensors(weights["actor"]),
+        "critic_state_dict": to_tensors(weights["critic"]),
         "iter": generation,
         "coevo": {"meta": meta, "design": None},
     }
-    buf = io.BytesIO()
-    torch.save(blob, buf)
     folder = run_dir / "shared"
-    path = (folder / f"model_{generation}.pt").write_bytes(buf.getvalue())
+    path = _save_torch(folder / f"model_{generation}.pt", blob)
     for old in folder.files("model_*.pt"):
         if old.path != path.path:
             old.delete()

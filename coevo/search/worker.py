@@ -34,10 +34,15 @@ def to_numpy(actor: torch.nn.Module, critic: torch.nn.Module) -> Weights:
             for name, m in (("actor", actor), ("critic", critic))}  # fmt: skip
 
 
+def to_tensors(arrays: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+    """One network's numpy arrays as a state dict (copies: arrays from Ray's object store are read-only)."""
+    return {k: torch.as_tensor(np.array(v)) for k, v in arrays.items()}
+
+
 def load_numpy(actor: torch.nn.Module, critic: torch.nn.Module, weights: Weights) -> None:
     """Inverse of :func:`to_numpy`."""
     for name, m in (("actor", actor), ("critic", critic)):
-        m.load_state_dict({k: torch.as_tensor(np.array(v)) for k, v in weights[name].items()})
+        m.load_state_dict(to_tensors(weights[name]))
 
 
 class CandidateWorker:
