@@ -23,7 +23,12 @@ from coevo.experiment import ExperimentConfig, load
 
 
 def _config(args: argparse.Namespace) -> ExperimentConfig:
-    return load(args.config, args.set or ())
+    config = args.config
+    if isinstance(config, list):  # coevo bench takes --config more than once (for `learn`)
+        if len(config) > 1:
+            raise ConfigError(f"coevo bench {args.what} takes one --config, got {len(config)}")
+        config = config[0] if config else None
+    return load(config, args.set or ())
 
 
 def _emit(args: argparse.Namespace, figures: dict[str, Any], text: str) -> None:
@@ -237,7 +242,13 @@ def _first_comment(path: Path) -> str:
 
 def cmd_bench(args: argparse.Namespace) -> None:
     """Benchmarks: ``coevo bench sim`` (the simulation) and ``coevo bench train`` (the training loop)."""
-    if args.what == "train":
+    if args.what == "learn":
+        from coevo.rl.learn_bench import Entrant, run_learn_bench
+
+        names = args.config or ["default", "legacy"]
+        entrants = [Entrant(Path(n).stem, load(n, args.set or ())) for n in names]
+        figures, text = run_learn_bench(entrants, args.env_steps, args.out)
+    elif args.what == "train":
         from coevo.rl.bench import run_train_bench
 
         figures, text = run_train_bench(_config(args), args.iterations, args.rounds or 2, args.naive_envs)
@@ -430,16 +441,24 @@ def cmd_sweep(args: argparse.Namespace) -> None:
         raise SystemExit(130)  # Ctrl-C: the candidates in flight were recorded; --resume continues
 
 
-def _common(p: argparse.ArgumentParser, config: bool = True) -> None:
+def _common(p: argparse.ArgumentParser, config: bool = True, many_configs: bool = False) -> None:
     if config:
-        p.add_argument("--config", help="YAML config file, or a shipped config's name (default: default)")
+        p.add_argument(
+            "--config",
+            action="append" if many_configs else "store",
+            help="YAML config file, or a shipped config's name (default: default)",
+        )
         p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (repeatable)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object on stdout")
 
 
 def _body_args(p: argparse.ArgumentParser) -> None:
     """A controller and a body, as :func:`_body` reads them (``coevo eval``, ``coevo render``)."""
-    p.add_argument("checkpoint", help="a checkpoint file, or a run folder (its newest checkpoint; a sweep's shared/)")
+    p.add_argument(
+        "checkpoint",
+        help="a checkpoint file, a run folder (its newest checkpoint; a sweep's shared/), or a shipped controller "
+        "by name (coevo/models/: sde, fixed)",
+    )
     p.add_argument("--design", help="JSON file with 'z' (learned_design.json, best_design.json) or per-muscle 'triads'")
     p.add_argument("--z", help="latent design values separated by commas")
     p.add_argument("--terrain", help="walk | rough | hilly | stair (default: the checkpoint's)")
@@ -522,8 +541,8 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--list", action="store_true", help="list the shipped configs")
 
-    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim | train | sweep | render`")
-    p.add_argument("what", choices=["sim", "train", "sweep", "render"], help="what to benchmark")
+    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim | train | learn | sweep | render`")
+    p.add_argument("what", choices=["sim", "train", "learn", "sweep", "render"], help="what to benchmark")
     p.add_argument("--rounds", type=int, help="rounds over all rows; each row keeps its best (sim: 3, train: 2)")
     g = p.add_argument_group("sim")
     g.add_argument("--envs", type=int, nargs="+", default=[1, 16, 64], help="batch sizes N")
@@ -533,12 +552,17 @@ def build_parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("train (the config's sim, task and train sections: --config, --set)")
     g.add_argument("--iterations", type=int, default=4, help="measured iterations per round (after one warm-up)")
     g.add_argument("--naive-envs", type=int, default=16, help="MyoSuite envs of the naive loop")
+    g = p.add_argument_group(
+        "learn (--config more than once: default, then legacy, today's settings before the levers)"
+    )
+    g.add_argument("--env-steps", type=int, default=500_000, help="budget of each config")
+    g.add_argument("--out", default="results/bench-learn", help="folder of the runs (<out>/<config name>/)")
     g = p.add_argument_group("sweep (the config's sweep section; --seconds for raw mj_step)")
     g.add_argument("--generations", type=int, default=3, help="generations per sweep, the first a warm-up")
     g = p.add_argument_group("render (--seconds per measurement)")
     g.add_argument("--width", type=int, default=640)
     g.add_argument("--height", type=int, default=480)
-    _common(p)
+    _common(p, many_configs=True)
     return parser
 
 

@@ -29,7 +29,21 @@ class NetworkConfig:
     actor_hidden: tuple[int, ...] = option((256, 256), "actor hidden layer sizes", ge=1)
     critic_hidden: tuple[int, ...] = option((256, 256), "critic hidden layer sizes", ge=1)
     activation: str = option("elu", "hidden activation", choices=("elu", "relu", "tanh", "selu", "lrelu"))
-    init_noise_std: float = option(0.5, "initial std of the Gaussian excitation noise", gt=0)
+    distribution: Literal["gaussian", "heteroscedastic", "beta", "correlated"] = option(
+        "correlated",
+        "action distribution: gaussian (state-independent std), heteroscedastic (state-dependent std), beta "
+        "(samples inside [0, 1], never clipped), correlated (Gaussian noise correlated across muscles and in time)",
+    )
+    init_noise_std: float = option(
+        0.5, "initial std of the excitation noise (gaussian, heteroscedastic, correlated)", gt=0
+    )
+    noise_time_correlation: float = option(
+        0.9, "correlated: AR(1) coefficient of the noise from one control step to the next (0 = white)", ge=0, lt=1
+    )
+    noise_muscle_correlation: float = option(
+        0.5, "correlated: share of each muscle's noise variance that comes from the shared synergies", ge=0, le=1
+    )
+    noise_synergies: int = option(8, "correlated: number of random synergies the shared noise is drawn in", ge=1)
     obs_normalization: bool = option(True, "running mean/std normalisation of the observations (actor and critic)")
 
 
@@ -37,8 +51,8 @@ class NetworkConfig:
 class PPOConfig:
     """rsl-rl PPO for the control actions (GAE, clipped surrogate), unchanged."""
 
-    learning_rate: float = option(1e-3, "Adam learning rate (start value for the adaptive schedule)", gt=0)
-    schedule: Literal["adaptive", "fixed"] = option("adaptive", "adaptive (KL-driven) or fixed learning rate")
+    learning_rate: float = option(3e-4, "Adam learning rate (start value for the adaptive schedule)", gt=0)
+    schedule: Literal["adaptive", "fixed"] = option("fixed", "fixed or adaptive (KL-driven) learning rate")
     desired_kl: float = option(0.01, "target KL of the adaptive schedule", gt=0)
     epochs: int = option(5, "learning epochs per iteration", ge=1)
     mini_batches: int = option(4, "mini-batches per epoch", ge=1)
@@ -48,6 +62,19 @@ class PPOConfig:
     entropy_coef: float = option(0.005, "entropy bonus", ge=0)
     value_loss_coef: float = option(1.0, "value loss weight", ge=0)
     max_grad_norm: float = option(1.0, "gradient norm clip", gt=0)
+
+
+@dataclass(frozen=True)
+class SymmetryConfig:
+    """rsl-rl's symmetry extension with coevo's MyoLeg mirror (:mod:`coevo.sim.mirror`): left and right swapped."""
+
+    augmentation: bool = option(False, "append every mini-batch's mirrored samples to it (doubles the update's work)")
+    mirror_loss: float = option(0.0, "weight of the loss between π(mirror(s)) and mirror(π(s)) (0 = off)", ge=0)
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the extension takes part in learning."""
+        return self.augmentation or self.mirror_loss > 0
 
 
 @dataclass(frozen=True)
@@ -87,6 +114,7 @@ class TrainConfig:
     experiment: str | None = option(None, "results/<experiment>/<run>/ (default: the method name)")
     network: NetworkConfig = section(NetworkConfig)
     ppo: PPOConfig = section(PPOConfig)
+    symmetry: SymmetryConfig = section(SymmetryConfig)
     design_policy: DesignPolicyConfig = section(DesignPolicyConfig)
 
     def validate(self, prefix: str = "") -> None:
@@ -112,7 +140,11 @@ class SweepConfig:
     sigma0: float = option(0.3, "initial CMA-ES step size in latent units (as train.design_policy.init_std)", gt=0)
     seed: int = option(0, "CMA-ES seed; evaluation seeds are derived per generation", ge=0)
     start: str | None = option(None, "initial mean: a design JSON with 'z' or a train run/checkpoint (null: z = 0)")
-    controller: str | None = option(None, "shared controller: a coevo train checkpoint or run folder")
+    controller: str | None = option(
+        None,
+        "shared controller: a coevo train checkpoint or run folder (null: the shipped controller of the method when "
+        "it fits the sweep's space, observation layout, basis and networks, else pretrain_iterations of this config)",
+    )
     pretrain_iterations: int = option(
         300, "without a controller: coevo train iterations of this config first (0: random weights)", ge=0
     )
@@ -199,12 +231,16 @@ def upgrade_stored(tree: dict[str, Any]) -> dict[str, Any]:
     """A config as an earlier coevo stored it (a checkpoint's, a run's ``config.yaml``), in today's keys and types.
 
     Only meanings that moved are carried over, so an old run still loads: ``train.learn_threads: null`` meant
-    "as many as ``sim.threads``" before it became an integer.
+    "as many as ``sim.threads``" before it became an integer, and a network stored without ``distribution`` was
+    the Gaussian (whatever the default is now).
     """
     train, sim = tree.get("train") or {}, tree.get("sim") or {}
     if "learn_threads" in train and train["learn_threads"] is None:
-        tree = {**tree, "train": {**train, "learn_threads": sim.get("threads", SimConfig().threads)}}
-    return tree
+        train = {**train, "learn_threads": sim.get("threads", SimConfig().threads)}
+    network = train.get("network")
+    if isinstance(network, dict) and "distribution" not in network:
+        train = {**train, "network": {**network, "distribution": "gaussian"}}  # before the levers: always Gaussian
+    return {**tree, "train": train} if train else tree
 
 
 def stored_config(tree: dict[str, Any]) -> ExperimentConfig:

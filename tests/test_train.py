@@ -275,10 +275,13 @@ def test_train_cli_progress_and_json(small_basis_file, tmp_path, capsys):
         (["--set", "train.bogus=1"], "train.bogus"),
         (["--set", "train.network.activation=sigmoid"], "train.network.activation"),
         (["--set", "train.experiment=a/b"], "train.experiment"),
-        (["--set", "design.basis=/nonexistent/basis.npz"], "basis"),
+        (["--set", "design.basis={corrupted}"], "basis"),
     ],
 )
 def test_bad_train_config_is_a_clear_error(args, message, tmp_path, capsys):
+    corrupted = tmp_path / "basis.npz"
+    corrupted.write_bytes(b"not a basis")
+    args = [a.format(corrupted=corrupted) for a in args]
     assert main(["train", "--out", str(tmp_path / "r"), *args]) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
@@ -382,3 +385,18 @@ def test_runs_stored_by_an_earlier_coevo_still_load(sde_run, tmp_path):
     # A new config still may not say null: the key is an integer now.
     with pytest.raises(ConfigError, match="train.learn_threads"):
         load("default", ["train.learn_threads=null"])
+
+
+def test_a_missing_basis_is_built_where_the_config_reads_it(tmp_path, capsys):
+    """A fresh clone trains every shipped config: no_symmetry's own (asymmetric) basis is made on demand."""
+    basis = tmp_path / "basis-asym" / "basis.npz"
+    args = ["train", "--config", "no_symmetry", "--out", str(tmp_path / "r"), "--set", f"design.basis={basis}",
+            "--set", "basis.samples=300", *[f"--set={s}" for s in TINY], "--set", "train.iterations=1"]  # fmt: skip
+    assert main(args) == 0
+    assert "not found: building it" in capsys.readouterr().err
+    from coevo.morphology.spectral import SpectralBasis
+
+    assert not SpectralBasis.load(basis).symmetric  # the config's basis section, not the default's
+    built = basis.read_bytes()
+    assert main([*args[:4], str(tmp_path / "r2"), *args[5:]]) == 0
+    assert basis.read_bytes() == built  # an existing basis is never replaced

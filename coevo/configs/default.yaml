@@ -55,11 +55,15 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     actor_hidden: [256, 256]
     critic_hidden: [256, 256]
     activation: elu
+    distribution: correlated     # gaussian | heteroscedastic | beta | correlated (README: Learning levers)
     init_noise_std: 0.5
+    noise_time_correlation: 0.9  # correlated: AR(1) coefficient per control step (0.9: ~10 steps, 0.1 s)
+    noise_muscle_correlation: 0.5  # correlated: share of each muscle's noise drawn through shared synergies
+    noise_synergies: 8
     obs_normalization: true
   ppo:
-    learning_rate: 0.001
-    schedule: adaptive # adaptive | fixed
+    learning_rate: 0.0003
+    schedule: fixed    # fixed | adaptive (adaptive fell to its 1e-5 floor within the first iterations here)
     desired_kl: 0.01
     epochs: 5
     mini_batches: 4
@@ -69,6 +73,9 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     entropy_coef: 0.005
     value_loss_coef: 1.0
     max_grad_norm: 1.0
+  symmetry:            # rsl-rl's symmetry extension with the MyoLeg mirror (coevo.sim.mirror)
+    augmentation: false  # mirrored copies of every mini-batch (doubles the update)
+    mirror_loss: 0.0   # weight of the mirror loss (0 = off)
   design_policy:       # pi_theta(z | s0), one decision per episode
     hidden: [64, 64]
     init_std: 0.3      # latent units; see README for why
@@ -89,7 +96,7 @@ sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fin
   sigma0: 0.3          # latent units, the same scale as train.design_policy.init_std
   seed: 0
   start: null          # initial mean: design JSON with z, or a train run/checkpoint (its design policy mean)
-  controller: null     # shared controller: a coevo train checkpoint or run folder
+  controller: null     # shared controller: a coevo train checkpoint or run folder (null: the shipped one if it fits)
   pretrain_iterations: 300  # without a controller: train this config first for this many iterations (0: random)
   finetune_iterations: 5
   finetune_lr: 0.0003  # fixed schedule, so candidates of a generation are comparable

@@ -44,7 +44,7 @@ def _table(*columns: tuple[str, pa.DataType]) -> pa.Schema:
 #: The tables coevo writes, by name: (schema version, Arrow schema). The README documents every column.
 TABLES: dict[str, tuple[int, pa.Schema]] = {
     "training": (
-        1,
+        2,
         _table(
             ("iteration", _I),
             ("env_steps", _I),
@@ -72,6 +72,8 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("loss_design_entropy", _F),
             ("learning_rate", _F),
             ("action_std", _F),
+            ("action_clipped", _F),
+            ("loss_symmetry", _F),
         ),  # fmt: skip
     ),
     "candidates": (
@@ -139,7 +141,10 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
 REWARD_TERMS = _TERMS
 
 #: Columns each schema version added, by (table, version): older files are read with them as nulls (NaN).
-ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {("candidates", 2): _GAIT}
+ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {
+    ("candidates", 2): _GAIT,
+    ("training", 2): [("action_clipped", _F), ("loss_symmetry", _F)],
+}
 
 
 class StoreError(InputError):

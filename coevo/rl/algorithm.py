@@ -40,6 +40,7 @@ class DesignPPO(PPO):
         self.designer: DesignLearner | None = None
         self.env_steps = 0
         self.wall_s = 0.0
+        self.clipped = self.sampled = 0
         self.env: VecEnv | None = None
 
     @staticmethod
@@ -63,9 +64,18 @@ class DesignPPO(PPO):
     def process_env_step(
         self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict[str, torch.Tensor]
     ) -> None:
-        """rsl-rl's step bookkeeping; also counts env steps."""
+        """rsl-rl's step bookkeeping; also counts env steps and the excitations the env will clip."""
+        actions = self.transition.actions
+        self.clipped += int(((actions < 0.0) | (actions > 1.0)).sum())  # before rsl-rl clears the transition
+        self.sampled += int(actions.numel())
         super().process_env_step(obs, rewards, dones, extras)
         self.env_steps += int(rewards.shape[0])
+
+    def take_clipped_fraction(self) -> float:
+        """Share of the sampled excitations outside [0, 1] (the env clips them) since the last call."""
+        fraction = self.clipped / self.sampled if self.sampled else float("nan")
+        self.clipped = self.sampled = 0
+        return fraction
 
     def update(self) -> dict[str, float]:
         """PPO's update, then the design policy's, on ``learn_threads`` torch threads (the sim is idle meanwhile)."""

@@ -75,12 +75,20 @@ def build_models(cfg: ExperimentConfig) -> tuple[MLPModel, MLPModel]:
 
 
 def load_controller(path: str | Path) -> Controller:
-    """The controller and design policy of a checkpoint (file, or run folder: its newest), checked and safe."""
+    """The controller and design policy of a checkpoint (file, run folder: its newest, or a shipped controller's name).
+
+    A folder carrying its own ``basis.npz`` (a shipped controller) is read with that basis.
+    """
+    from coevo.rl.shipped import own_basis, resolve_controller
     from coevo.rl.train import design_space, run_meta
 
+    path = resolve_controller(path)
     data = checkpoint.read(path)
     meta = data["coevo"]["meta"]
     cfg = stored_config(meta["config"])
+    basis = own_basis(path)
+    if basis is not None and cfg.design.space == "spectral":
+        cfg = dataclasses.replace(cfg, design=dataclasses.replace(cfg.design, basis=str(basis)))
     space = design_space(cfg)  # a spectral space re-reads design.basis: it must be the basis trained with
     checkpoint.check_compatible(meta, run_meta(cfg, space), data["path"])
     actor, _ = build_models(cfg)

@@ -13,6 +13,7 @@ import hashlib
 import json
 import math
 import subprocess
+import sys
 import time
 from collections.abc import Iterable
 from pathlib import Path
@@ -24,11 +25,12 @@ import yaml
 
 from coevo import __version__
 from coevo.config import ConfigError, load_config, to_dict, write_config
-from coevo.experiment import ExperimentConfig, make_env, method_name, upgrade_stored
+from coevo.experiment import ExperimentConfig, SymmetryConfig, make_env, method_name, upgrade_stored
 from coevo.location import Location, is_uri
 from coevo.morphology.spaces import DesignSpace, make_space
 from coevo.results.store import REWARD_TERMS, TableWriter
 from coevo.rl import checkpoint
+from coevo.rl.exploration import distribution_cfg
 from coevo.rl.runner import Iteration, Runner
 from coevo.sim.myoleg import load_model
 
@@ -69,6 +71,23 @@ def code_version() -> str:
         return __version__
 
 
+def ensure_basis(cfg: ExperimentConfig, stream: TextIO | None = sys.stderr) -> None:
+    """Build a spectral config's missing basis where the config reads it (``design.basis``), with progress.
+
+    So every shipped config trains on a fresh clone: the offline phase takes ~16 s on 2 cores. A basis that exists
+    is never replaced (runs made with it refer to it by its SHA-256).
+    """
+    from coevo.morphology.spectral import compute_basis
+    from coevo.sim.myoleg import MODEL_FILE
+
+    path = cfg.design.basis
+    if cfg.design.space != "spectral" or is_uri(path) or Path(path).is_file():
+        return
+    if stream is not None:
+        stream.write(f"basis file {path} not found: building it (coevo basis, {cfg.basis.samples} samples)\n")
+    compute_basis(load_model(), cfg.basis, MODEL_FILE, progress=stream is not None).save(path)
+
+
 def design_space(cfg: ExperimentConfig) -> DesignSpace:
     """The config's design space for MyoLeg (loads and checks the basis: errors come before any work)."""
     model = load_model()
@@ -94,6 +113,18 @@ def run_meta(cfg: ExperimentConfig, space: DesignSpace) -> dict[str, Any]:
     }
 
 
+def symmetry_cfg(sym: SymmetryConfig) -> dict[str, Any] | None:
+    """rsl-rl's ``symmetry_cfg`` with coevo's MyoLeg mirror, or None when the extension is off."""
+    if not sym.enabled:
+        return None
+    return {
+        "data_augmentation_func": "coevo.sim.mirror:augment",
+        "use_data_augmentation": sym.augmentation,
+        "use_mirror_loss": sym.mirror_loss > 0,
+        "mirror_loss_coeff": sym.mirror_loss,
+    }
+
+
 def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]:
     """rsl-rl's runner dict for a config (a fresh dict each call: the runner mutates it)."""
     t, net, ppo = cfg.train, cfg.train.network, cfg.train.ppo
@@ -107,7 +138,7 @@ def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]
             "hidden_dims": list(net.actor_hidden),
             "activation": net.activation,
             "obs_normalization": net.obs_normalization,
-            "distribution_cfg": {"class_name": "rsl_rl.modules.GaussianDistribution", "init_std": net.init_noise_std},
+            "distribution_cfg": distribution_cfg(net),
         },
         "critic": {
             "class_name": "rsl_rl.models.MLPModel",
@@ -131,6 +162,7 @@ def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]
             "design": {"space": to_dict(cfg.design), "policy": to_dict(t.design_policy)},
             "meta": meta,
             "learn_threads": t.learn_threads,
+            "symmetry_cfg": symmetry_cfg(t.symmetry),
         },
         "logger": "tensorboard",
         "check_for_nan": True,
@@ -233,8 +265,10 @@ class _Recorder:
             "loss_entropy": rec.losses.get("entropy", math.nan),
             "loss_design_surrogate": rec.losses.get("design_surrogate", math.nan),
             "loss_design_entropy": rec.losses.get("design_entropy", math.nan),
+            "loss_symmetry": rec.losses.get("symmetry", math.nan),
             "learning_rate": rec.learning_rate,
             "action_std": rec.action_std,
+            "action_clipped": alg.take_clipped_fraction(),
         }
         self.writer.append([row])
         if n_ep:
@@ -283,6 +317,7 @@ def train(
     if is_uri(run_dir):
         raise ConfigError(f"coevo train --out {run_dir}: training writes to a local folder, not a URI")
     run_dir = Path(run_dir)
+    ensure_basis(cfg, stream)
     space = design_space(cfg)  # basis and space errors before any work
     meta = run_meta(cfg, space)
     if resume:

@@ -38,6 +38,7 @@ from coevo.morphology.spaces import DesignSpace, latent_from_file
 from coevo.results.store import write_part
 from coevo.rl import checkpoint
 from coevo.rl.evaluate import build_models
+from coevo.rl.shipped import fitting_controller
 from coevo.rl.train import code_version, config_hash, design_space, run_meta, stamped_run_dir, train
 from coevo.search import cluster
 from coevo.search.worker import CandidateWorker, Weights, to_numpy, to_tensors
@@ -61,6 +62,12 @@ def _controller(
     """The shared controller's weights, and the config with the controller's networks."""
     sw = cfg.sweep
     path = sw.controller
+    if path is None:
+        shipped = fitting_controller(run_meta(cfg, design_space(cfg)))
+        if shipped is not None:
+            path = str(shipped)
+            if stream:
+                stream.write(f"sweep: fine-tuning the shipped {shipped.name} controller ({shipped})\n")
     if path is None and sw.pretrain_iterations:
         # rsl-rl trains into a local folder: on object storage the controller run is staged on this node's disk
         # (what an earlier, interrupted driver stored is fetched first) and stored back when it is complete.

@@ -17,6 +17,7 @@ reward 0 — never a NaN — is reset and is counted in ``extras["log"]["Sim/div
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from collections.abc import Sequence
@@ -35,6 +36,7 @@ from coevo.errors import InputError
 from coevo.morphology.triad import LOWER, UPPER, clip_triads
 from coevo.sim.batch import SimBatch, SimConfig
 from coevo.sim.designs import DesignSource
+from coevo.sim.mirror import Mirror
 from coevo.sim.myoleg import load_model
 from coevo.sim.task import RewardWeights, TaskConfig, WalkTask
 
@@ -245,6 +247,11 @@ class MyoLegVecEnv(VecEnv):
             torch.as_tensor(dones, device=self.device),
             extras,
         )
+
+    @functools.cached_property
+    def mirror(self) -> Mirror:
+        """The left/right mirror of this batch's model and observation layout (rsl-rl's symmetry extension)."""
+        return Mirror(self.batch.model(0), self.task)
 
     def close(self) -> None:
         """Release the thread pool."""

@@ -1,0 +1,93 @@
+"""Controllers shipped inside the package (``coevo/models/<name>/``), so an installed coevo can eval, render and sweep.
+
+A shipped controller is a folder holding one coevo checkpoint (``model_<iteration>.pt``), the basis it was trained
+with when its space is spectral (``basis.npz``: a basis rebuilt elsewhere need not be bit-identical, and the
+checkpoint names its basis by SHA-256), and ``manifest.json`` (how it was made and what it measured). ``coevo eval
+sde`` and ``coevo render sde`` take it by name; :func:`ship` writes one from a training run.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from coevo.config import ConfigError
+from coevo.rl import checkpoint
+
+
+def models_dir() -> Path:
+    """The package's ``coevo/models/`` folder."""
+    return Path(str(resources.files("coevo") / "models"))
+
+
+def shipped_controllers() -> dict[str, Path]:
+    """Shipped controllers by name (``sde``, ``fixed``…): folders of ``coevo/models/`` holding a checkpoint."""
+    folder = models_dir()
+    if not folder.is_dir():
+        return {}
+    return {p.name: p for p in sorted(folder.iterdir()) if p.is_dir() and checkpoint.checkpoints(p)}
+
+
+def resolve_controller(name_or_path: str | Path) -> Path:
+    """A checkpoint path as given, or the folder of the shipped controller of that name."""
+    path = Path(name_or_path)
+    if path.exists():
+        return path
+    shipped = shipped_controllers()
+    if str(name_or_path) in shipped:
+        return shipped[str(name_or_path)]
+    names = ", ".join(shipped) or "none"
+    raise checkpoint.CheckpointError(f"checkpoint not found: {name_or_path} (shipped controllers: {names})")
+
+
+def own_basis(folder: str | Path) -> Path | None:
+    """The basis a checkpoint folder carries beside its checkpoints (a shipped controller's), if any."""
+    path = Path(folder)
+    path = path if path.is_dir() else path.parent
+    return path / "basis.npz" if (path / "basis.npz").is_file() else None
+
+
+def manifest(name: str) -> dict[str, Any]:
+    """The manifest of a shipped controller."""
+    return json.loads((resolve_controller(name) / "manifest.json").read_text())
+
+
+def ship(run: str | Path, name: str, facts: dict[str, Any], into: str | Path | None = None) -> Path:
+    """Copy a run's newest checkpoint (and its basis) into ``coevo/models/<name>/`` with a manifest of ``facts``."""
+    if not name or "/" in name:
+        raise ConfigError(f"a shipped controller's name is a folder name, got {name!r}")
+    data = checkpoint.read(run)
+    folder = Path(into or models_dir()) / name
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    src = Path(data["path"])
+    shutil.copy2(src, folder / src.name)
+    config = data["coevo"]["meta"]["config"]
+    if config["design"]["space"] == "spectral":
+        shutil.copy2(config["design"]["basis"], folder / "basis.npz")
+    (folder / "manifest.json").write_text(json.dumps({"name": name, "checkpoint": src.name, **facts}, indent=1) + "\n")
+    return folder
+
+
+def fitting_controller(expected: dict[str, Any]) -> Path | None:
+    """The shipped controller made for ``expected`` (a run's meta, :func:`coevo.rl.train.run_meta`), if one fits.
+
+    It fits when it was trained by the same method for the same observation layout, design space and basis, with
+    the same networks (a config asking for other networks asks for another controller).
+    """
+    for folder in shipped_controllers().values():
+        meta = checkpoint.read(folder)["coevo"]["meta"]
+        if meta.get("method") != expected.get("method"):
+            continue
+        if meta["config"]["train"]["network"] != expected["config"]["train"]["network"]:
+            continue
+        try:
+            checkpoint.check_compatible(meta, expected)
+        except checkpoint.CheckpointError:
+            continue
+        return folder
+    return None

@@ -1,0 +1,7 @@
+# Ablation: fixed_lr.yaml with the heteroscedastic action distribution.
+design: {space: fixed}
+sim: {threads: 1}
+train:
+  network: {distribution: heteroscedastic, init_noise_std: 0.5}
+  ppo: {learning_rate: 0.0003, schedule: fixed}
+  symmetry: {augmentation: false, mirror_loss: 0.0}

@@ -1,0 +1,7 @@
+# Ablation: the training settings before the levers (coevo/configs/legacy.yaml), fixed body, one sim thread.
+design: {space: fixed}
+sim: {threads: 1}
+train:
+  network: {distribution: gaussian, init_noise_std: 0.5}
+  ppo: {learning_rate: 0.001, schedule: adaptive, desired_kl: 0.01}
+  symmetry: {augmentation: false, mirror_loss: 0.0}

@@ -1,0 +1,7 @@
+# Ablation: fixed_lr.yaml with rsl-rl's symmetry augmentation over the MyoLeg mirror.
+design: {space: fixed}
+sim: {threads: 1}
+train:
+  network: {distribution: gaussian, init_noise_std: 0.5}
+  ppo: {learning_rate: 0.0003, schedule: fixed}
+  symmetry: {augmentation: true, mirror_loss: 0.0}

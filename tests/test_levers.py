@@ -1,0 +1,251 @@
+"""The learning levers: action distributions, correlated noise and the MyoLeg mirror, on the real model and runner."""
+
+import shutil
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from tensordict import TensorDict
+
+from coevo.cli import main
+from coevo.experiment import load
+from coevo.rl import checkpoint
+from coevo.rl.evaluate import evaluate, load_controller
+from coevo.rl.exploration import CorrelatedGaussianDistribution
+from coevo.rl.train import train
+from coevo.sim.mirror import augment, myoleg_mirror
+from coevo.sim.myoleg import load_model
+from coevo.sim.task import TaskConfig, WalkTask
+from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
+
+TINY = [
+    "sim.num_envs=4",
+    "sim.threads=1",
+    "task.max_episode_steps=10",
+    "train.steps_per_env=8",
+    "train.iterations=2",
+    "train.checkpoint_every=1",
+    "train.network.actor_hidden=[32]",
+    "train.network.critic_hidden=[32]",
+    "train.ppo.epochs=1",
+    "train.ppo.mini_batches=2",
+    "train.design_policy.hidden=[16]",
+    "train.design_policy.min_episodes=1",
+]
+OLD_RUN = Path(__file__).parent / "data" / "gaussian-before-levers"
+
+
+def _gather(d: mujoco.MjData) -> dict[str, np.ndarray]:
+    names = ("qpos", "qvel", "xipos", "cvel", "xpos", "xquat", "actuator_length", "actuator_velocity")
+    state = {n: getattr(d, n)[None].copy() for n in names}
+    state.update(actuator_force=d.actuator_force[None].copy(), act=d.act[None].copy())
+    return state
+
+
+@pytest.fixture(scope="module")
+def walked():
+    """A MyoLeg state off its keyframe: 40 control steps of random excitation from the reset pose."""
+    m = load_model()
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 2)
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        d.ctrl[:] = rng.uniform(0, 1, m.nu)
+        mujoco.mj_step(m, d, 10)
+    mujoco.mj_forward(m, d)  # positions of the state reached, not of the last step's start
+    return m, d
+
+
+# -- the mirror --------------------------------------------------------------------------------------------------
+
+
+def test_mirroring_twice_is_the_identity(walked):
+    m, d = walked
+    mirror = myoleg_mirror()
+    task = WalkTask(m, TaskConfig(), "walk")
+    obs = torch.as_tensor(task.observe(_gather(d), np.array([13]))[0])
+    assert torch.equal(mirror.policy(mirror.policy(obs)), obs)
+    assert not torch.allclose(mirror.policy(obs), obs)  # it does something
+    a = torch.rand(5, m.nu)
+    assert torch.equal(mirror.actions(mirror.actions(a)), a)
+    design = torch.rand(5, m.nu * 3)
+    assert torch.equal(mirror.design(mirror.design(design)), design)
+    qpos, qvel = mirror.state(*mirror.state(d.qpos, d.qvel))
+    np.testing.assert_allclose(qpos, d.qpos, atol=1e-12)
+    np.testing.assert_allclose(qvel, d.qvel, atol=1e-12)
+
+
+def test_the_mirror_swaps_left_and_right(muscle_names):
+    mirror = myoleg_mirror()
+    for i, name in enumerate(muscle_names):
+        other = muscle_names[mirror.muscles[i]]
+        assert other[:-2] == name[:-2] and {other[-2:], name[-2:]} == {"_r", "_l"}
+    # A body with a stronger right leg mirrors to one with a stronger left leg.
+    triads = np.ones((len(muscle_names), 3))
+    triads[[n.endswith("_r") for n in muscle_names], 0] = 1.4
+    mirrored = mirror.design(torch.as_tensor(triads.reshape(-1))).reshape(-1, 3).numpy()
+    assert (mirrored[[n.endswith("_l") for n in muscle_names], 0] == 1.4).all()
+    assert (mirrored[[n.endswith("_r") for n in muscle_names], 0] == 1.0).all()
+
+
+def test_the_state_of_a_mirrored_simulation_is_the_mirror_of_the_state(walked):
+    """Observing the mirrored state (qpos, qvel, activations, half a gait period later) gives the mirrored obs.
+
+    Joint states and activations agree exactly, positions to float rounding; forces to a fraction of a percent.
+    """
+    m, d = walked
+    mirror = myoleg_mirror()
+    task = WalkTask(m, TaskConfig(), "walk")
+    steps = np.array([13])
+    obs = task.observe(_gather(d), steps)[0]
+    twin = mujoco.MjData(m)
+    twin.qpos[:], twin.qvel[:] = mirror.state(d.qpos, d.qvel)
+    twin.act[:] = d.act[mirror.muscles]
+    mujoco.mj_forward(m, twin)
+    twin_obs = task.observe(_gather(twin), mirror.phase_steps(steps))[0]
+    expected = mirror.policy(torch.as_tensor(obs)).numpy()
+    at = task.layout
+    for key in ("qpos_without_xy", "qvel", "phase_var", "act"):
+        np.testing.assert_array_equal(twin_obs[0, at[key]], expected[0, at[key]], err_msg=key)
+    for key in ("com_vel", "torso_angle", "feet_heights", "height", "feet_rel_positions", "muscle_length"):
+        np.testing.assert_allclose(twin_obs[0, at[key]], expected[0, at[key]], atol=1e-5, err_msg=key)
+    force = at["muscle_force"]
+    np.testing.assert_allclose(twin_obs[0, force], expected[0, force], atol=0.05 * np.abs(expected[0, force]).max())
+    # And the reward, which MyoSuite defines symmetrically, is the mirror's too.
+    q, q_twin = task.observe(_gather(d), steps)[1], task.observe(_gather(twin), mirror.phase_steps(steps))[1]
+    done = np.zeros(1, bool)
+    r = task.reward(task.reward_terms(_gather(d), q, done))
+    r_twin = task.reward(task.reward_terms(_gather(twin), q_twin, done))
+    np.testing.assert_allclose(r_twin, r, atol=5e-3)  # the keyframe faces -y to 0.05°: the balance term sees that
+
+
+def test_a_mirrored_simulation_stays_the_mirror_under_mirrored_excitations(walked):
+    m, d = walked
+    mirror = myoleg_mirror()
+    a, b = mujoco.MjData(m), mujoco.MjData(m)
+    a.qpos[:], a.qvel[:], a.act[:] = d.qpos, d.qvel, d.act
+    b.qpos[:], b.qvel[:] = mirror.state(d.qpos, d.qvel)
+    b.act[:] = d.act[mirror.muscles]
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        a.ctrl[:] = rng.uniform(0, 1, m.nu)
+        b.ctrl[:] = a.ctrl[mirror.muscles]
+        mujoco.mj_step(m, a, 10)
+        mujoco.mj_step(m, b, 10)
+    qpos, _ = mirror.state(a.qpos, a.qvel)
+    np.testing.assert_allclose(b.qpos[7:], qpos[7:], atol=0.02)  # joint angles (rad), after 50 ms
+    np.testing.assert_allclose(b.act, a.act[mirror.muscles], atol=1e-9)
+
+
+def test_augment_appends_the_mirrored_batch():
+    mirror = myoleg_mirror()
+    obs = TensorDict({"policy": torch.rand(6, 403), "design": torch.rand(6, 240)}, batch_size=[6])
+    actions = torch.rand(6, 80)
+    out_obs, out_act = augment(None, obs, actions)
+    assert out_obs.batch_size[0] == 12 and out_act.shape == (12, 80)
+    assert torch.equal(out_obs["policy"][:6], obs["policy"])
+    assert torch.equal(out_obs["policy"][6:], mirror.policy(obs["policy"]))
+    assert torch.equal(out_act[6:], mirror.actions(actions))
+    assert augment(None, None, actions)[0] is None and augment(None, obs, None)[1] is None
+
+
+# -- distributions -----------------------------------------------------------------------------------------------
+
+
+def test_correlated_noise_has_unit_marginals_and_the_asked_correlations():
+    torch.manual_seed(0)
+    dist = CorrelatedGaussianDistribution(80, init_std=1.0, time_correlation=0.9, muscle_correlation=0.6, synergies=4)
+    with torch.inference_mode():
+        eps = torch.stack([dist.noise(64) for _ in range(400)])  # (time, env, muscle)
+    assert abs(float(eps.std()) - 1.0) < 0.05
+    lag = float((eps[1:] * eps[:-1]).mean() / (eps**2).mean())
+    assert abs(lag - 0.9) < 0.03
+    flat = eps.reshape(-1, 80)
+    corr = torch.corrcoef(flat.T)
+    off = corr[~torch.eye(80, dtype=bool)].abs().mean()
+    assert off > 0.2  # muscles share noise through 4 synergies
+    white = CorrelatedGaussianDistribution(80, init_std=1.0)
+    with torch.inference_mode():
+        w = torch.stack([white.noise(64) for _ in range(200)])
+    assert abs(float((w[1:] * w[:-1]).mean())) < 0.02
+    assert torch.corrcoef(w.reshape(-1, 80).T)[~torch.eye(80, dtype=bool)].abs().mean() < 0.05
+
+
+@pytest.mark.parametrize(
+    "levers",
+    [
+        ["train.network.distribution=gaussian"],
+        ["train.network.distribution=heteroscedastic"],
+        ["train.network.distribution=beta"],
+        ["train.network.distribution=correlated", "train.network.noise_time_correlation=0.8",
+         "train.network.noise_muscle_correlation=0.5"],
+        ["train.symmetry.augmentation=true", "train.symmetry.mirror_loss=0.5"],
+    ],
+    ids=["gaussian", "heteroscedastic", "beta", "correlated", "symmetry"],
+)  # fmt: skip
+def test_each_lever_trains_checkpoints_and_resumes(levers, small_basis_file, tmp_path):
+    cfg = load("default", [*TINY, f"design.basis={small_basis_file}", *levers])
+    run = tmp_path / "run"
+    train(cfg, run)
+    first = checkpoint.read(run)
+    assert first["iter"] == 1
+    more = load("default", [*TINY, f"design.basis={small_basis_file}", *levers, "train.iterations=3"])
+    out = train(more, run, resume=True)
+    rows = pd.read_parquet(run / "training").sort_values("iteration")
+    assert rows["iteration"].tolist() == [0, 1, 2] and out["env_steps"] == 3 * 4 * 8
+    assert np.isfinite(rows["return_mean"].dropna()).all()
+    if "symmetry" in levers[0]:
+        assert rows["loss_symmetry"].notna().all()
+    controller = load_controller(run)
+    result = evaluate(controller, controller.space.decode(controller.default_z()).triads, "walk", episodes=2)
+    assert result["episodes"] == 2
+
+
+def test_beta_samples_stay_in_range_and_reach_the_envs_unclipped(tmp_path):
+    cfg = load("fixed", [*TINY, "train.network.distribution=beta", "train.iterations=2"])
+    train(cfg, tmp_path / "beta")
+    rows = pd.read_parquet(tmp_path / "beta" / "training")
+    assert (rows["action_clipped"] == 0).all()
+    gauss = load("fixed", [*TINY, "train.network.distribution=gaussian", "train.iterations=1"])
+    train(gauss, tmp_path / "gauss")
+    # The Gaussian's initial noise (std 0.5 around means near 0): about half the excitations fall outside [0, 1].
+    assert pd.read_parquet(tmp_path / "gauss" / "training")["action_clipped"].iloc[0] > 0.3
+
+    controller = load_controller(tmp_path / "beta")
+    env = MyoLegVecEnv("walk", SimConfig(num_envs=8, threads=1))
+    obs = env.get_observations()
+    actor = controller.actor
+    actor.distribution.update(actor.mlp(actor.get_latent(obs)))
+    samples = actor.distribution.sample()
+    assert samples.min() >= 0.0 and samples.max() <= 1.0
+    np.testing.assert_array_equal(env._check_actions(samples), samples.numpy().astype(np.float64))
+    env.close()
+
+
+def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys):
+    run = tmp_path / "old"
+    shutil.copytree(OLD_RUN, run)
+    controller = load_controller(run)
+    assert controller.cfg.train.network.distribution == "gaussian"
+    assert type(controller.actor.distribution).__name__ == "GaussianDistribution"
+    assert main(["eval", str(run), "--episodes", "2", "--json"]) == 0
+    assert '"return_mean"' in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("train.network.distribution=lattice", "train.network.distribution"),
+        ("train.network.noise_time_correlation=1.0", "train.network.noise_time_correlation"),
+        ("train.network.noise_muscle_correlation=-0.1", "train.network.noise_muscle_correlation"),
+        ("train.symmetry.mirror_loss=-1", "train.symmetry.mirror_loss"),
+        ("train.symmetry.augmentation=sometimes", "train.symmetry.augmentation"),
+    ],
+)
+def test_a_bad_lever_value_is_a_one_line_error(override, message, capsys):
+    assert main(["train", "--config", "fixed", "--set", override]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
