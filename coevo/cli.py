@@ -452,6 +452,20 @@ def _common(p: argparse.ArgumentParser, config: bool = True, many_configs: bool 
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object on stdout")
 
 
+def cmd_ship(args: argparse.Namespace) -> None:
+    """A maintainer's verb: a run's newest checkpoint, its basis and a manifest into ``coevo/models/<name>/``."""
+    from coevo.rl.shipped import manifest, ship
+
+    folder = ship(args.run, args.name)
+    facts = manifest(args.name)
+    size = sum(p.stat().st_size for p in folder.iterdir())
+    text = (
+        f"shipped {args.name}: {folder} ({size / 1e6:.1f} MB), {facts['method']} on {facts['terrain']}, seed "
+        f"{facts['seed']}, {facts['env_steps']:,} env steps, training return {facts['training_return']:.1f}"
+    )
+    _emit(args, {**facts, "folder": str(folder), "bytes": size}, text)
+
+
 def _body_args(p: argparse.ArgumentParser) -> None:
     """A controller and a body, as :func:`_body` reads them (``coevo eval``, ``coevo render``)."""
     p.add_argument(
@@ -530,6 +544,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=8, help="episodes, env i seeded seed + i")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.add_argument("--in-myosuite", action="store_true", help="run the episodes in MyoSuite's own gym env instead")
+    _common(p, config=False)
+
+    p = add("ship", cmd_ship, "copy a training run's newest checkpoint into the package as a shipped controller")
+    p.add_argument("run", help="a coevo train run folder")
+    p.add_argument("name", help="the controller's name (coevo eval NAME, coevo render NAME)")
     _common(p, config=False)
 
     p = add("passive", cmd_passive, "plot passive force-length curves for kappa in {0.5, 1, 2}")

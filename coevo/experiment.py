@@ -61,6 +61,9 @@ class PPOConfig:
     lam: float = option(0.95, "GAE lambda", ge=0, le=1)
     entropy_coef: float = option(0.005, "entropy bonus", ge=0)
     value_loss_coef: float = option(1.0, "value loss weight", ge=0)
+    clip_value_loss: bool = option(
+        False, "rsl-rl's clipped value loss: each update moves a state's value by at most `clip` (returns are ~100s)"
+    )
     max_grad_norm: float = option(1.0, "gradient norm clip", gt=0)
 
 

@@ -1,5 +1,6 @@
 """The learning levers: action distributions, correlated noise and the MyoLeg mirror, on the real model and runner."""
 
+import json
 import shutil
 from pathlib import Path
 
@@ -9,6 +10,7 @@ import pandas as pd
 import pytest
 import torch
 from tensordict import TensorDict
+from test_train import TINY as TRAIN_TINY
 
 from coevo.cli import main
 from coevo.experiment import load
@@ -21,20 +23,8 @@ from coevo.sim.myoleg import load_model
 from coevo.sim.task import TaskConfig, WalkTask
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
 
-TINY = [
-    "sim.num_envs=4",
-    "sim.threads=1",
-    "task.max_episode_steps=10",
-    "train.steps_per_env=8",
-    "train.iterations=2",
-    "train.checkpoint_every=1",
-    "train.network.actor_hidden=[32]",
-    "train.network.critic_hidden=[32]",
-    "train.ppo.epochs=1",
-    "train.ppo.mini_batches=2",
-    "train.design_policy.hidden=[16]",
-    "train.design_policy.min_episodes=1",
-]
+# test_train's tiny budget, checkpointing every iteration and with one hidden layer.
+TINY = [*TRAIN_TINY, "train.checkpoint_every=1", "train.network.actor_hidden=[32]", "train.network.critic_hidden=[32]"]
 OLD_RUN = Path(__file__).parent / "data" / "gaussian-before-levers"
 
 
@@ -249,3 +239,56 @@ def test_a_bad_lever_value_is_a_one_line_error(override, message, capsys):
     assert main(["train", "--config", "fixed", "--set", override]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
+
+
+# -- the shipped controllers ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["sde", "fixed"])
+def test_shipped_controllers_load_by_name_with_their_own_basis(name, capsys):
+    from coevo.rl.shipped import manifest, shipped_controllers
+
+    assert name in shipped_controllers()
+    controller = load_controller(name)
+    assert controller.cfg.train.network.distribution == "correlated"
+    if controller.space.dim:
+        assert controller.cfg.design.basis.endswith(f"models/{name}/basis.npz")
+    assert manifest(name)["method"] == name
+    assert main(["eval", name, "--episodes", "1", "--json"]) == 0
+    assert '"return_mean"' in capsys.readouterr().out
+
+
+def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():
+    from coevo.rl.shipped import fitting_controller, shipped_controllers
+    from coevo.rl.train import design_space, run_meta
+
+    sde = shipped_controllers()["sde"]
+    cfg = load("default", [f"design.basis={sde / 'basis.npz'}"])
+    assert fitting_controller(run_meta(cfg, design_space(cfg))) == sde
+    fixed = load("fixed")
+    assert fitting_controller(run_meta(fixed, design_space(fixed))) == shipped_controllers()["fixed"]
+    other_net = load("fixed", ["train.network.actor_hidden=[64]"])
+    assert fitting_controller(run_meta(other_net, design_space(other_net))) is None
+    direct = load("direct")
+    assert fitting_controller(run_meta(direct, design_space(direct))) is None  # no direct controller shipped
+
+
+def test_an_unknown_controller_name_is_a_one_line_error(capsys):
+    assert main(["eval", "walker9000"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "walker9000" in err and "shipped controllers" in err and "\n" not in err
+
+
+def test_ship_copies_a_runs_checkpoint_basis_and_manifest(small_basis_file, tmp_path):
+    from coevo.rl.shipped import own_basis, ship
+
+    cfg = load("default", [*TINY, f"design.basis={small_basis_file}"])
+    train(cfg, tmp_path / "run")
+    folder = ship(tmp_path / "run", "tiny", into=tmp_path / "models")
+    assert [p.name for p in checkpoint.checkpoints(folder)] == ["model_1.pt"]
+    assert own_basis(folder).read_bytes() == small_basis_file.read_bytes()
+    facts = json.loads((folder / "manifest.json").read_text())
+    assert facts["method"] == "sde" and facts["env_steps"] == 2 * 4 * 8 and facts["iteration"] == 1
+    # Read with its own basis even where the config's path means nothing.
+    controller = load_controller(folder)
+    assert controller.cfg.design.basis == str(folder / "basis.npz")

@@ -72,6 +72,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     lam: 0.95
     entropy_coef: 0.005
     value_loss_coef: 1.0
+    clip_value_loss: false # rsl-rl's clipped value loss moves a value by at most `clip` per update: too slow here
     max_grad_norm: 1.0
   symmetry:            # rsl-rl's symmetry extension with the MyoLeg mirror (coevo.sim.mirror)
     augmentation: false  # mirrored copies of every mini-batch (doubles the update)

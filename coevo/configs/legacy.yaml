@@ -15,6 +15,7 @@ train:
     epochs: 5
     mini_batches: 4
     entropy_coef: 0.005
+    clip_value_loss: true
   symmetry:
     augmentation: false
     mirror_loss: 0.0

@@ -55,8 +55,29 @@ def manifest(name: str) -> dict[str, Any]:
     return json.loads((resolve_controller(name) / "manifest.json").read_text())
 
 
-def ship(run: str | Path, name: str, facts: dict[str, Any], into: str | Path | None = None) -> Path:
-    """Copy a run's newest checkpoint (and its basis) into ``coevo/models/<name>/`` with a manifest of ``facts``."""
+def ship(run: str | Path, name: str, into: str | Path | None = None) -> Path:
+    """Copy a run's newest checkpoint (and its basis) into ``coevo/models/<name>/`` (or ``into``) with a manifest.
+
+    The manifest says what the controller is: its method, terrain, seed, iteration and env steps, and the mean
+    training return and episode length over the run's last 5 % of env steps.
+    """
+    from coevo.results.store import load as load_table
+
+    rows = load_table(run, "training").sort_values("iteration")
+    last = rows[rows["env_steps"] > 0.95 * rows["env_steps"].max()]
+    last = last[last["episodes"] > 0]
+    facts = {
+        "method": str(rows["method"].iloc[-1]),
+        "terrain": str(rows["terrain"].iloc[-1]),
+        "seed": int(rows["seed"].iloc[-1]),
+        "iteration": int(rows["iteration"].iloc[-1]),
+        "env_steps": int(rows["env_steps"].iloc[-1]),
+        "wall_s": float(rows["wall_s"].iloc[-1]),
+        "training_return": float(last["return_mean"].mean()),
+        "training_length": float(last["length_mean"].mean()),
+        "code_version": str(rows["code_version"].iloc[-1]),
+        "run": Path(run).name,
+    }
     if not name or "/" in name:
         raise ConfigError(f"a shipped controller's name is a folder name, got {name!r}")
     data = checkpoint.read(run)

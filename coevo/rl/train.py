@@ -154,6 +154,7 @@ def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]
             "gamma": ppo.gamma,
             "lam": ppo.lam,
             "value_loss_coef": ppo.value_loss_coef,
+            "use_clipped_value_loss": ppo.clip_value_loss,
             "entropy_coef": ppo.entropy_coef,
             "learning_rate": ppo.learning_rate,
             "max_grad_norm": ppo.max_grad_norm,

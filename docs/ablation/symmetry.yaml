@@ -3,5 +3,5 @@ design: {space: fixed}
 sim: {threads: 1}
 train:
   network: {distribution: gaussian, init_noise_std: 0.5}
-  ppo: {learning_rate: 0.0003, schedule: fixed}
+  ppo: {learning_rate: 0.0003, schedule: fixed, clip_value_loss: true}
   symmetry: {augmentation: true, mirror_loss: 0.0}
