@@ -30,7 +30,7 @@ class NetworkConfig:
     critic_hidden: tuple[int, ...] = option((256, 256), "critic hidden layer sizes", ge=1)
     activation: str = option("elu", "hidden activation", choices=("elu", "relu", "tanh", "selu", "lrelu"))
     distribution: Literal["gaussian", "heteroscedastic", "beta", "correlated"] = option(
-        "correlated",
+        "gaussian",
         "action distribution: gaussian (state-independent std), heteroscedastic (state-dependent std), beta "
         "(samples inside [0, 1], never clipped), correlated (Gaussian noise correlated across muscles and in time)",
     )

@@ -250,7 +250,7 @@ def test_shipped_controllers_load_by_name_with_their_own_basis(name, capsys):
 
     assert name in shipped_controllers()
     controller = load_controller(name)
-    assert controller.cfg.train.network.distribution == "correlated"
+    assert controller.cfg.train.network.distribution == "gaussian"  # the default it was trained with
     if controller.space.dim:
         assert controller.cfg.design.basis.endswith(f"models/{name}/basis.npz")
     assert manifest(name)["method"] == name
@@ -292,3 +292,11 @@ def test_ship_copies_a_runs_checkpoint_basis_and_manifest(small_basis_file, tmp_
     # Read with its own basis even where the config's path means nothing.
     controller = load_controller(folder)
     assert controller.cfg.design.basis == str(folder / "basis.npz")
+
+
+def test_coevo_basis_rebuilds_the_shipped_basis_bit_for_bit(tmp_path):
+    """So `make sweep` on a fresh clone builds the basis the shipped sde controller was trained with, and uses it."""
+    from coevo.rl.shipped import shipped_controllers
+
+    assert main(["basis", "--out", str(tmp_path), "--json"]) == 0
+    assert (tmp_path / "basis.npz").read_bytes() == (shipped_controllers()["sde"] / "basis.npz").read_bytes()

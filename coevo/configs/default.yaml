@@ -55,7 +55,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     actor_hidden: [256, 256]
     critic_hidden: [256, 256]
     activation: elu
-    distribution: correlated     # gaussian | heteroscedastic | beta | correlated (README: Learning levers)
+    distribution: gaussian       # gaussian | heteroscedastic | beta | correlated (README: Learning levers)
     init_noise_std: 0.5
     noise_time_correlation: 0.9  # correlated: AR(1) coefficient per control step (0.9: ~10 steps, 0.1 s)
     noise_muscle_correlation: 0.5  # correlated: share of each muscle's noise drawn through shared synergies

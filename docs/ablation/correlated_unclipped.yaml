@@ -1,0 +1,7 @@
+# Ablation: unclipped_value.yaml with the correlated noise (the default chosen before unclipped_value was measured).
+design: {space: fixed}
+sim: {threads: 1}
+train:
+  network: {distribution: correlated, init_noise_std: 0.5}
+  ppo: {learning_rate: 0.0003, schedule: fixed, clip_value_loss: false}
+  symmetry: {augmentation: false, mirror_loss: 0.0}
