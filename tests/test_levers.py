@@ -300,3 +300,21 @@ def test_coevo_basis_rebuilds_the_shipped_basis_bit_for_bit(tmp_path):
 
     assert main(["basis", "--out", str(tmp_path), "--json"]) == 0
     assert (tmp_path / "basis.npz").read_bytes() == (shipped_controllers()["sde"] / "basis.npz").read_bytes()
+
+
+def test_bench_learn_reads_finished_runs_and_refuses_another_configs_folder(tmp_path, capsys):
+    from coevo.config import ConfigError
+    from coevo.rl.learn_bench import Entrant, run_learn_bench
+
+    a = load("fixed", TINY)
+    budget = 2 * 4 * 8  # two iterations
+    figures, text = run_learn_bench([Entrant("a", a)], budget, tmp_path, stream=None)
+    rows = pd.read_parquet(tmp_path / "a" / "training")
+    assert figures["entrants"][0]["env_steps"] == budget and "best at" in text
+    again, _ = run_learn_bench([Entrant("a", a)], budget, tmp_path, stream=None)  # read, not trained again
+    assert pd.read_parquet(tmp_path / "a" / "training").equals(rows)
+    assert json.dumps(again["entrants"][0]["marks"]) == json.dumps(figures["entrants"][0]["marks"])  # NaN-safe
+    other = load("fixed", [*TINY, "train.ppo.learning_rate=0.01"])
+    with pytest.raises(ConfigError, match="another config"):
+        run_learn_bench([Entrant("a", other)], budget, tmp_path, stream=None)
+    assert main(["bench", "learn", "--env-steps", "0"]) == 2

@@ -18,8 +18,8 @@ from typing import Any, TextIO
 import numpy as np
 import pandas as pd
 
-from coevo.config import ConfigError, to_dict
-from coevo.experiment import ExperimentConfig, method_name
+from coevo.config import ConfigError, load_config, to_dict
+from coevo.experiment import ExperimentConfig, method_name, upgrade_stored
 from coevo.results.store import load as load_table
 from coevo.rl import checkpoint
 from coevo.rl.train import config_hash, train
@@ -41,12 +41,14 @@ def _with_budget(cfg: ExperimentConfig, env_steps: int) -> ExperimentConfig:
 
 
 def _finished(folder: Path, cfg: ExperimentConfig) -> bool:
-    """Whether ``folder`` holds this config's run at its whole budget."""
+    """Whether ``folder`` holds this config's run at its whole budget; a run of another config there is an error."""
     if not checkpoint.checkpoints(folder):
         return False
+    stored = load_config(ExperimentConfig, folder / "config.yaml", migrate=upgrade_stored)
+    if config_hash(stored) != config_hash(cfg):
+        raise ConfigError(f"coevo bench learn: {folder} holds a run of another config; choose another --out")
     rows = load_table(folder, "training")
-    total = cfg.train.total_iterations(cfg.sim.num_envs)
-    return bool(len(rows)) and rows["config_hash"].iloc[0] == config_hash(cfg) and rows["iteration"].max() >= total - 1
+    return bool(len(rows)) and rows["iteration"].max() >= cfg.train.total_iterations(cfg.sim.num_envs) - 1
 
 
 def marks_of(rows: pd.DataFrame, budget: int, marks: tuple[float, ...] = MARKS) -> list[dict[str, float]]:
