@@ -245,8 +245,11 @@ def test_a_bad_lever_value_is_a_one_line_error(override, message, capsys):
 
 
 @pytest.mark.parametrize("name", ["sde", "fixed"])
-def test_shipped_controllers_load_by_name_with_their_own_basis(name, capsys):
+def test_shipped_controllers_load_by_name_with_their_own_basis(name, capsys, tmp_path, monkeypatch):
     from coevo.rl.shipped import manifest, shipped_controllers
+
+    monkeypatch.chdir(tmp_path)  # results/ of this test
+    package_files = sorted(shipped_controllers()[name].rglob("*"))
 
     assert name in shipped_controllers()
     controller = load_controller(name)
@@ -256,6 +259,9 @@ def test_shipped_controllers_load_by_name_with_their_own_basis(name, capsys):
     assert manifest(name)["method"] == name
     assert main(["eval", name, "--episodes", "1", "--json"]) == 0
     assert '"return_mean"' in capsys.readouterr().out
+    # The evaluation is recorded in the user's results, never inside the package.
+    assert sorted(shipped_controllers()[name].rglob("*")) == package_files
+    assert len(list((tmp_path / "results" / "shipped" / name / "evaluations").glob("*.parquet"))) == 1
 
 
 def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():

@@ -220,15 +220,18 @@ def record_evaluation(
 ) -> Location:
     """Write ``result``'s episodes as rows of the ``evaluations`` table in the checkpoint's run folder.
 
+    A shipped controller's go to ``results/shipped/<name>/`` (:func:`coevo.rl.shipped.run_folder`).
+
     ``result`` is ``coevo eval``'s, with its ``terrain``, ``design`` and ``simulator`` keys. One file per evaluation,
     named for its time, checkpoint iteration, terrain, seed and body, so repeating the same evaluation replaces its
     file instead of adding rows. Returns the file written.
     """
     from coevo.experiment import method_name
+    from coevo.rl.shipped import run_folder
     from coevo.rl.train import code_version, config_hash
 
     cfg = controller.cfg
-    run = Path(controller.path).parent
+    run = run_folder(controller.path)
     nan = float("nan")
     # What every row of this evaluation shares, computed once (code_version asks git).
     shared = {

@@ -43,6 +43,18 @@ def resolve_controller(name_or_path: str | Path) -> Path:
     raise checkpoint.CheckpointError(f"checkpoint not found: {name_or_path} (shipped controllers: {names})")
 
 
+def run_folder(checkpoint_path: str | Path, root: str | Path = "results") -> Path:
+    """Where a checkpoint's own rows (``coevo eval``'s evaluations) go: its run folder.
+
+    For a shipped controller that is ``<root>/shipped/<name>/``, never the package (it may be read-only, and it is
+    not the user's results).
+    """
+    folder = Path(checkpoint_path).resolve().parent
+    if folder.parent == models_dir().resolve():
+        return Path(root) / "shipped" / folder.name
+    return Path(checkpoint_path).parent
+
+
 def own_basis(folder: str | Path) -> Path | None:
     """The basis a checkpoint folder carries beside its checkpoints (a shipped controller's), if any."""
     path = Path(folder)
