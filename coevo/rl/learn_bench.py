@@ -36,8 +36,7 @@ class Entrant:
 
 
 def _with_budget(cfg: ExperimentConfig, env_steps: int) -> ExperimentConfig:
-    train_cfg = dataclasses.replace(cfg.train, env_steps=env_steps, checkpoint_every=max(cfg.train.checkpoint_every, 1))
-    return dataclasses.replace(cfg, train=train_cfg)
+    return dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, env_steps=env_steps))
 
 
 def _finished(folder: Path, cfg: ExperimentConfig) -> bool:

@@ -129,7 +129,10 @@ class Mirror:
         self.obs_sign = obs[np.arange(n), self.obs_index].astype(np.float32)
         self.phase = at["phase_var"].start
         self.hip_period = task.cfg.hip_period
+        # The same indices as tensors, built once: augment runs on every mini-batch.
         self._torch = (torch.as_tensor(self.obs_index), torch.as_tensor(self.obs_sign))
+        self._muscles = torch.as_tensor(self.muscles)
+        self._design_index = torch.as_tensor(self.design_index)
 
     # -- states ----------------------------------------------------------------------------------------------
     def state(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -150,11 +153,11 @@ class Mirror:
 
     def actions(self, actions: torch.Tensor) -> torch.Tensor:
         """Mirror excitations (..., n_muscles)."""
-        return actions[..., torch.as_tensor(self.muscles)]
+        return actions[..., self._muscles]
 
     def design(self, design: torch.Tensor) -> torch.Tensor:
         """Mirror ``design`` observations (..., n_muscles * 3): the body with its left and right swapped."""
-        return design[..., torch.as_tensor(self.design_index)]
+        return design[..., self._design_index]
 
     def observations(self, obs: TensorDict) -> TensorDict:
         """Mirror every group of an observation batch (``policy``, ``design``)."""
