@@ -441,6 +441,23 @@ def cmd_sweep(args: argparse.Namespace) -> None:
         raise SystemExit(130)  # Ctrl-C: the candidates in flight were recorded; --resume continues
 
 
+def cmd_study(args: argparse.Namespace) -> None:
+    """A grid of training runs and sweeps as Ray tasks into one results root: progress on stderr, summary on stdout."""
+    from coevo.search.study import study_command
+
+    if args.local and args.address:
+        raise ConfigError("--local runs the study here; --address joins a cluster: choose one")
+    if bool(args.study) == bool(args.resume):
+        raise ConfigError("give a STUDY (a file or a shipped study's name), or --resume ROOT, not both")
+    if args.resume and args.out:
+        raise ConfigError("--resume ROOT continues that study in ROOT: drop --out")
+    result, text = study_command(args.study, args.out, args.resume, None if args.local else args.address,
+                                 plan_only=args.plan, stream=sys.stderr)  # fmt: skip
+    _emit(args, result, text)
+    if result.get("interrupted"):
+        raise SystemExit(130)
+
+
 def _common(p: argparse.ArgumentParser, config: bool = True, many_configs: bool = False) -> None:
     if config:
         p.add_argument(
@@ -520,6 +537,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--submit", action="store_true", help="submit the sweep as a Ray job to the cluster and follow its logs"
     )
+
+    p = add("study", cmd_study, "a grid of training runs and sweeps (a study file) as Ray tasks, resumable")
+    p.add_argument("study", nargs="?", help="a study file, or a shipped study's name (coevo/studies/: paper, debug)")
+    p.add_argument("--out", help="the study's results root, a path or a URI (default: results/study-<name>)")
+    p.add_argument("--resume", metavar="ROOT", help="finish the study stored in ROOT (skips complete runs)")
+    p.add_argument("--local", action="store_true", help="start Ray on this machine (loopback), ignoring RAY_ADDRESS")
+    p.add_argument("--address", help="Ray cluster to join (default: RAY_ADDRESS)")
+    p.add_argument("--plan", action="store_true", help="list the runs and what they cost; run nothing")
+    _common(p, config=False)
 
     p = add("report", cmd_report, "an HTML page of figures and tables for training runs and sweeps")
     p.add_argument("dirs", nargs="+", help="run folders, sweep folders or any folder above them (paths or URIs)")

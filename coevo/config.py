@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
@@ -161,6 +161,15 @@ def to_dict(obj: Any) -> dict[str, Any]:
     return plain(obj)
 
 
+def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested config tree as ``{"train.ppo.gamma": 0.99, ...}``."""
+    out: dict[str, Any] = {}
+    for k, v in tree.items():
+        key = f"{prefix}.{k}" if prefix else k
+        out.update(flatten(v, key) if isinstance(v, Mapping) else {key: v})
+    return out
+
+
 def _set_dotted(tree: dict[str, Any], dotted: str, value: Any) -> None:
     node = tree
     parts = dotted.split(".")
@@ -172,31 +181,47 @@ def _set_dotted(tree: dict[str, Any], dotted: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
+def _merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
+    """``top`` over ``base``, section by section (a config file states only what it changes)."""
+    out = dict(base)
+    for k, v in top.items():
+        out[k] = _merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _read_tree(path: str | Path | Location) -> dict[str, Any]:
+    path = Location.of(path)
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    try:
+        loaded = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ConfigError(f"config file {path} is not valid YAML: {err}") from None
+    if loaded is not None and not isinstance(loaded, dict):
+        raise ConfigError(f"config file {path}: expected a mapping at the top level")
+    return loaded or {}
+
+
 def load_config(
     cls: type[T],
-    path: str | Path | Location | None = None,
+    path: str | Path | Location | Sequence[str | Path | Location] | None = None,
     overrides: Iterable[str] = (),
     migrate: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+    values: Mapping[str, Any] | None = None,
 ) -> T:
     """Load ``cls`` from a YAML file (or its defaults) and apply ``key=value`` overrides.
 
     Override values are parsed as YAML, so ``basis.samples=2000`` sets an integer and
     ``design.params=[sigma]`` a list. ``migrate`` turns a file an earlier version wrote into today's keys first.
+    ``path`` may be several files, each laid over the ones before (a study's base config, then a method's);
+    ``values`` are overrides already parsed (``{"train.seed": 1}``), applied after ``overrides``.
     """
+    paths = [] if path is None else [path] if isinstance(path, (str, Path, Location)) else list(path)
     tree: dict[str, Any] = {}
-    if path is not None:
-        path = Location.of(path)
-        if not path.is_file():
-            raise ConfigError(f"config file not found: {path}")
-        try:
-            loaded = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as err:
-            raise ConfigError(f"config file {path} is not valid YAML: {err}") from None
-        if loaded is not None and not isinstance(loaded, dict):
-            raise ConfigError(f"config file {path}: expected a mapping at the top level")
-        tree = loaded or {}
-        if migrate is not None:
-            tree = migrate(tree)
+    for p in paths:
+        layer = _read_tree(p)
+        tree = _merge(tree, migrate(layer) if migrate is not None else layer)
+    parsed: list[tuple[str, Any]] = []
     for item in overrides:
         if "=" not in item:
             raise ConfigError(f"override '{item}': expected key=value")
@@ -205,7 +230,9 @@ def load_config(
             value = yaml.safe_load(raw)
         except yaml.YAMLError:
             value = raw
-        _set_dotted(tree, key.strip(), value)
+        parsed.append((key, value))
+    for key, value in [*parsed, *(values or {}).items()]:
+        _set_dotted(tree, str(key).strip(), value)
     return from_dict(cls, tree)
 
 

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from coevo.config import ConfigError, from_dict, load_config, option, section
+from coevo.config import ConfigError, flatten, from_dict, load_config, option, section, to_dict
 from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
 from coevo.sim.batch import SimConfig
@@ -222,12 +222,21 @@ def resolve_config(name_or_path: str | Path | None) -> Path:
     raise ConfigError(f"config file not found: {name_or_path} (shipped configs: {', '.join(shipped)})")
 
 
-def load(path: str | Path | None = None, overrides: Iterable[str] = ()) -> ExperimentConfig:
+def load(
+    path: str | Path | None = None, overrides: Iterable[str] = (), values: Mapping[str, Any] | None = None
+) -> ExperimentConfig:
     """Load a config file or shipped config name (default: ``default``) with ``key=value`` overrides, validated.
 
-    Keys the file leaves out keep their defaults, so a config only needs what it changes.
+    Keys the file leaves out keep their defaults, so a config only needs what it changes. ``values``: overrides
+    already parsed (``{"train.seed": 1}``), applied last.
     """
-    return load_config(ExperimentConfig, resolve_config(path), overrides)
+    return load_config(ExperimentConfig, resolve_config(path), overrides, values=values)
+
+
+def changes(name_or_path: str | Path) -> dict[str, Any]:
+    """What a config changes from the defaults, as dotted keys (a study lays a method's changes over its base)."""
+    ours, default = flatten(to_dict(load(name_or_path))), flatten(to_dict(ExperimentConfig()))
+    return {k: v for k, v in ours.items() if default.get(k) != v}
 
 
 def upgrade_stored(tree: dict[str, Any]) -> dict[str, Any]:

@@ -161,3 +161,57 @@ class Location:
         for f in self.files():
             rel = PurePosixPath(f.path).relative_to(self.path)
             (dest / str(rel)).write_bytes(f.read_bytes())
+
+
+class Staging:
+    """A local working copy of a folder on another filesystem, for writers that need a local folder (rsl-rl).
+
+    :meth:`pull` fetches what the folder holds; :meth:`push` makes the folder match the copy: new or changed files
+    are uploaded (each one PUT, so each appears whole), checkpoints (``last``) after everything else, so a reader
+    that finds a checkpoint also finds the table rows up to it; then files gone from the copy (pruned checkpoints,
+    dropped table parts) are deleted there.
+    """
+
+    def __init__(self, remote: Location, last: str = "model_*.pt") -> None:
+        import tempfile
+
+        self.remote = remote
+        self.last = last
+        self.local = Path(tempfile.mkdtemp(prefix="coevo-stage-"))
+        self._sent: dict[str, tuple[int, int]] = {}  # relative path -> (size, mtime_ns) as last uploaded
+
+    def _stat(self, path: Path) -> tuple[int, int]:
+        st = path.stat()
+        return st.st_size, st.st_mtime_ns
+
+    def pull(self) -> None:
+        """Copy every file of the remote folder into the working copy."""
+        for f in self.remote.files():
+            rel = str(PurePosixPath(f.path).relative_to(self.remote.path))
+            dest = self.local / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            dest.write_bytes(f.read_bytes())
+            self._sent[rel] = self._stat(dest)
+
+    def push(self) -> None:
+        """Upload what changed here, checkpoints last, then delete there what is gone here."""
+        here = {
+            str(p.relative_to(self.local)): p
+            for p in self.local.rglob("*")
+            if p.is_file() and not any(part[0] in "._" for part in p.relative_to(self.local).parts)
+        }
+        order = sorted(here, key=lambda rel: (PurePosixPath(rel).match(self.last), rel))
+        for rel in order:
+            stat = self._stat(here[rel])
+            if self._sent.get(rel) != stat:
+                (self.remote / rel).write_bytes(here[rel].read_bytes())
+                self._sent[rel] = stat
+        for rel in [r for r in self._sent if r not in here]:
+            (self.remote / rel).delete()
+            del self._sent[rel]
+
+    def close(self) -> None:
+        """Remove the working copy (after a last :meth:`push`)."""
+        import shutil
+
+        shutil.rmtree(self.local, ignore_errors=True)

@@ -223,7 +223,7 @@ def test_a_worker_that_cannot_start_stops_the_sweep_with_its_error(small_basis_f
     # A node whose install is broken: here every worker process gets an environment in which MuJoCo cannot import.
     import ray
 
-    from coevo.search.driver import WorkerStartError
+    from coevo.search.dispatch import WorkerStartError
 
     cluster.start(None, num_cpus=2)  # the loopback settings and the token file, as a sweep makes them
     ray.shutdown()  # then the same local Ray again, with the broken environment for its workers

@@ -311,6 +311,11 @@ def test_checkpoint_made_with_another_basis_is_refused(small_basis_file, tmp_pat
     train(tiny("default", basis), run, stream=None)
     other = compute_basis(load_model(), BasisConfig(samples=600, seed=9), "x", progress=False)
     other.save(basis)  # the file the run points at now holds another basis
+    # The run carries the basis it was made with: eval uses that copy; resuming with the changed file is refused.
+    assert main(["eval", str(run), "--episodes", "1"]) == 0
+    with pytest.raises(ConfigError, match="differs from the basis this run was made with"):
+        train(resume_config(run), run, resume=True, stream=None)
+    (run / "basis.npz").unlink()  # without its copy, the checkpoint's SHA-256 still catches the changed file
     assert main(["eval", str(run)]) == 2
     assert "another basis" in capsys.readouterr().err
     with pytest.raises(CheckpointError, match="another basis"):

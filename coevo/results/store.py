@@ -120,6 +120,23 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             *_GAIT,
         ),  # fmt: skip
     ),
+    "runs": (
+        1,
+        _table(
+            ("group", _S),
+            ("cell", _S),
+            ("kind", _S),
+            ("status", _S),
+            ("attempts", _I),
+            ("node", _S),
+            ("wall_s", _F),
+            ("env_steps", _I),
+            ("budget", _I),
+            ("final_return", _F),
+            ("folder", _S),
+            ("error", _S),
+        ),  # fmt: skip
+    ),
     "generations": (
         1,
         _table(

@@ -98,9 +98,18 @@ class Runner(OnPolicyRunner):
     alg: DesignPPO
 
     def __init__(
-        self, env: VecEnv, cfg: dict, log_dir: str | Path | None, on_iteration: Callable[[Iteration], None]
+        self,
+        env: VecEnv,
+        cfg: dict,
+        log_dir: str | Path | None,
+        on_iteration: Callable[[Iteration], None],
+        on_save: Callable[[], None] | None = None,
     ) -> None:
-        """``log_dir`` None: no TensorBoard, no checkpoints, no callback (a sweep worker's fine-tuning)."""
+        """``log_dir`` None: no TensorBoard, no checkpoints, no callback (a sweep worker's fine-tuning).
+
+        ``on_save`` is called after each checkpoint is complete (a run on object storage uploads then).
+        """
+        self.on_save = on_save
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the whole model at construction
             super().__init__(env, cfg, log_dir=None if log_dir is None else str(log_dir), device="cpu")
         old = self.logger
@@ -112,6 +121,8 @@ class Runner(OnPolicyRunner):
     def save(self, path: str, infos: dict | None = None) -> None:
         """rsl-rl's save into a dot-named temporary file, renamed over ``path`` when complete."""
         replace_atomically(path, lambda tmp: super(Runner, self).save(str(tmp), infos))
+        if self.on_save is not None:
+            self.on_save()
 
     def load(
         self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None

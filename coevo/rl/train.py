@@ -9,13 +9,15 @@ dropped (they are redone), and the episodes in flight at the checkpoint start af
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
 import subprocess
 import sys
+import tempfile
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -24,15 +26,17 @@ import torch
 import yaml
 
 from coevo import __version__
-from coevo.config import ConfigError, load_config, to_dict, write_config
+from coevo.config import ConfigError, flatten, load_config, to_dict, write_config
 from coevo.experiment import ExperimentConfig, SymmetryConfig, make_env, method_name, upgrade_stored
-from coevo.location import Location, is_uri
+from coevo.location import Location, Staging, is_uri
 from coevo.morphology.spaces import DesignSpace, make_space
 from coevo.results.store import REWARD_TERMS, TableWriter
 from coevo.rl import checkpoint
 from coevo.rl.exploration import distribution_cfg
 from coevo.rl.runner import Iteration, Runner
 from coevo.sim.myoleg import load_model
+
+BASIS = "basis.npz"  #: the basis a spectral run or sweep was made with, kept in its folder
 
 #: Keys a resumed run may change: its budget and checkpointing, nothing that shapes what is learned.
 RESUMABLE_KEYS = (
@@ -45,17 +49,9 @@ RESUMABLE_KEYS = (
 )
 
 
-def _flat(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in tree.items():
-        key = f"{prefix}.{k}" if prefix else k
-        out.update(_flat(v, key) if isinstance(v, dict) else {key: v})
-    return out
-
-
 def config_hash(cfg: ExperimentConfig) -> str:
     """Identity of what a run learns: the effective config without its budget and checkpoint keys."""
-    flat = {k: v for k, v in _flat(to_dict(cfg)).items() if k not in RESUMABLE_KEYS}
+    flat = {k: v for k, v in flatten(to_dict(cfg)).items() if k not in RESUMABLE_KEYS}
     return hashlib.sha256(yaml.safe_dump(flat, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -86,6 +82,27 @@ def ensure_basis(cfg: ExperimentConfig, stream: TextIO | None = sys.stderr) -> N
     if stream is not None:
         stream.write(f"basis file {path} not found: building it (coevo basis, {cfg.basis.samples} samples)\n")
     compute_basis(load_model(), cfg.basis, MODEL_FILE, progress=stream is not None).save(path)
+
+
+def with_run_basis(cfg: ExperimentConfig, run_dir: Location) -> ExperimentConfig:
+    """The config with the basis to use: the run folder's own copy (``basis.npz``) where the configured file is not.
+
+    A run resumed where the configured path means nothing (a new Ray job's working directory, another node) uses
+    the basis its folder carries; a configured basis that differs from that copy is refused.
+    """
+    copy = run_dir / BASIS
+    if cfg.design.space != "spectral" or not copy.is_file():
+        return cfg
+    configured = Location.of(cfg.design.basis)
+    if configured.is_file():
+        if configured.read_bytes() != copy.read_bytes():
+            raise ConfigError(f"design.basis {configured} differs from the basis this run was made with ({copy})")
+        return cfg
+    local = copy.local
+    if local is None:
+        local = Path(tempfile.mkdtemp(prefix="coevo-basis-")) / BASIS
+        local.write_bytes(copy.read_bytes())
+    return dataclasses.replace(cfg, design=dataclasses.replace(cfg.design, basis=str(local)))
 
 
 def design_space(cfg: ExperimentConfig) -> DesignSpace:
@@ -188,7 +205,7 @@ def resume_config(run_dir: str | Path, overrides: Iterable[str] = ()) -> Experim
         raise ConfigError(f"--resume {run_dir}: no config.yaml there (not a coevo run folder)")
     stored = load_config(ExperimentConfig, path, migrate=upgrade_stored)
     cfg = load_config(ExperimentConfig, path, overrides, migrate=upgrade_stored)
-    changed = [k for k, v in _flat(to_dict(cfg)).items() if _flat(to_dict(stored))[k] != v]
+    changed = [k for k, v in flatten(to_dict(cfg)).items() if flatten(to_dict(stored))[k] != v]
     frozen = [k for k in changed if k not in RESUMABLE_KEYS]
     if frozen:
         raise ConfigError(
@@ -200,20 +217,23 @@ def resume_config(run_dir: str | Path, overrides: Iterable[str] = ()) -> Experim
 class _Recorder:
     """Turns each iteration into a training-table row and a progress line; prunes old checkpoints."""
 
-    def __init__(self, cfg: ExperimentConfig, run_dir: Path, writer: TableWriter, stream: TextIO | None) -> None:
+    def __init__(
+        self, cfg: ExperimentConfig, run_id: str, cfg_hash: str, run_dir: Path, writer: TableWriter,
+        stream: TextIO | None,
+    ) -> None:  # fmt: skip
         self.cfg = cfg
         self.run_dir = run_dir
         self.writer = writer
         self.stream = stream
         self.runner: Runner | None = None
         self.fixed = {
-            "run_id": run_dir.name,
+            "run_id": run_id,
             "experiment": cfg.train.experiment or method_name(cfg),
             "method": method_name(cfg),
             "terrain": cfg.terrain,
             "seed": cfg.train.seed,
             "code_version": code_version(),
-            "config_hash": config_hash(cfg),
+            "config_hash": cfg_hash,
         }
         self.session_start = time.perf_counter()
         self.session_its = 0
@@ -308,16 +328,41 @@ def learned_design(alg: Any) -> dict[str, Any]:
 
 
 def train(
-    cfg: ExperimentConfig, run_dir: str | Path, resume: bool = False, stream: TextIO | None = None
+    cfg: ExperimentConfig, run_dir: str | Path | Location, resume: bool = False, stream: TextIO | None = None
 ) -> dict[str, Any]:
     """Train (or, with ``resume``, continue) the run in ``run_dir``; return its summary and learned design.
 
     One progress line per iteration goes to ``stream`` (none by default; the CLI passes stderr). ``run_dir`` is a
-    local folder: rsl-rl writes its checkpoints and TensorBoard files there (a sweep may write to a URI).
+    local folder or a URI (``s3://bucket/prefix/run``). rsl-rl writes local files, so a run on object storage is
+    staged on this machine's disk (what the folder holds is fetched first, so ``resume`` continues a run begun on
+    another node) and every checkpoint is uploaded when complete, after the table rows up to it
+    (:class:`~coevo.location.Staging`).
     """
-    if is_uri(run_dir):
-        raise ConfigError(f"coevo train --out {run_dir}: training writes to a local folder, not a URI")
-    run_dir = Path(run_dir)
+    where = Location.of(run_dir)
+    if where.local is not None:
+        return _train(cfg, where, where.local, resume, stream, None)
+    stage = Staging(where)
+    try:
+        stage.pull()
+        result = _train(cfg, where, stage.local, resume, stream, stage.push)
+    finally:
+        stage.push()  # what the last checkpoint left: the newest rows, learned_design.json, TensorBoard's events
+        stage.close()
+    if result["checkpoint"] is not None:
+        result["checkpoint"] = str(where / Path(result["checkpoint"]).name)
+    return result
+
+
+def _train(
+    cfg: ExperimentConfig,
+    where: Location,
+    run_dir: Path,
+    resume: bool,
+    stream: TextIO | None,
+    on_save: Callable[[], None] | None,
+) -> dict[str, Any]:
+    """:func:`train` in the local folder ``run_dir`` (``where`` itself, or its working copy)."""
+    stored_cfg, cfg = cfg, with_run_basis(cfg, Location.of(run_dir))
     ensure_basis(cfg, stream)
     space = design_space(cfg)  # basis and space errors before any work
     meta = run_meta(cfg, space)
@@ -325,16 +370,18 @@ def train(
         saved = checkpoint.read(run_dir)
         checkpoint.check_compatible(saved["coevo"]["meta"], meta, saved["path"])
     elif checkpoint.checkpoints(run_dir) or (run_dir / "training").exists():
-        raise ConfigError(f"{run_dir} already holds a run; continue it with --resume {run_dir} or choose another --out")
+        raise ConfigError(f"{where} already holds a run; continue it with --resume {where} or choose another --out")
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_config(cfg, run_dir / "config.yaml")
+    write_config(stored_cfg, run_dir / "config.yaml")
+    if cfg.design.space == "spectral" and not (run_dir / BASIS).is_file():
+        (run_dir / BASIS).write_bytes(Path(cfg.design.basis).read_bytes())  # the run carries its basis
 
     torch.manual_seed(cfg.train.seed)
     torch.set_num_threads(1)  # rollout inference on one thread; the update sets learn_threads
     env = make_env(cfg)
     writer = TableWriter(run_dir, "training")
-    recorder = _Recorder(cfg, run_dir, writer, stream)
-    runner = Runner(env, runner_config(cfg, meta), run_dir, recorder)
+    recorder = _Recorder(cfg, where.name, config_hash(stored_cfg), run_dir, writer, stream)
+    runner = Runner(env, runner_config(cfg, meta), run_dir, recorder, on_save=on_save)
     start_it = 0
     if resume:
         runner.restore(saved)
@@ -348,14 +395,14 @@ def train(
             recorder.start(runner)
             runner.learn(remaining)
         elif stream is not None:
-            stream.write(f"{run_dir}: already at iteration {start_it} of {total}; nothing to do\n")
+            stream.write(f"{where}: already at iteration {start_it} of {total}; nothing to do\n")
     finally:
         env.close()
     recorder._prune(saving=False)
     design = learned_design(runner.alg)
     (run_dir / "learned_design.json").write_text(json.dumps(design, indent=1) + "\n")
     return {
-        "run_dir": str(run_dir),
+        "run_dir": str(where),
         "method": method_name(cfg),
         "terrain": cfg.terrain,
         "iterations": total,

@@ -57,6 +57,19 @@ def _ensure_token_file() -> None:
         Path(path).chmod(0o600)
 
 
+def join(address: str | None, num_cpus: int | None = None) -> bool:
+    """:func:`start` unless this process is connected already (a sweep run inside a study's Ray task).
+
+    Returns whether this call connected, i.e. whether the caller should :func:`stop` when it is done.
+    """
+    import ray
+
+    if ray.is_initialized():
+        return False
+    start(address, num_cpus)
+    return True
+
+
 def stop() -> None:
     """Disconnect (and stop a local Ray this process started)."""
     import ray

@@ -8,14 +8,16 @@ named for the generation (written atomically, so a redone generation replaces th
 (CMA-ES's own pickle, the shared weights, counters) is checkpointed. ``--resume`` continues after the last
 complete generation, so a sweep killed at any moment ends with every (generation, candidate) once.
 
-Failures: a worker that dies mid-candidate is restarted by Ray and the candidate retried on it, up to
-``sweep.attempts`` tries, then recorded ``failed`` with its error; CMA-ES gets a finite penalty for it (the
-generation's worst fitness minus 1, never NaN or −inf, which cma 4.5 would turn into the median or a best-ever).
+Failures (:mod:`coevo.search.dispatch`): a worker that dies mid-candidate is restarted by Ray and the candidate
+retried on it, up to ``sweep.attempts`` tries, then recorded ``failed`` with its error; CMA-ES gets a finite
+penalty for it (the generation's worst fitness minus 1, never NaN or −inf, which cma 4.5 would turn into the
+median or a best-ever).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import io
 import json
 import math
@@ -23,7 +25,6 @@ import os
 import pickle
 import tempfile
 import time
-from collections import deque
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -39,14 +40,22 @@ from coevo.results.store import write_part
 from coevo.rl import checkpoint
 from coevo.rl.evaluate import build_models
 from coevo.rl.shipped import fitting_controller
-from coevo.rl.train import code_version, config_hash, design_space, run_meta, stamped_run_dir, train
+from coevo.rl.train import (
+    BASIS,
+    code_version,
+    config_hash,
+    design_space,
+    run_meta,
+    stamped_run_dir,
+    train,
+    with_run_basis,
+)
 from coevo.search import cluster
+from coevo.search.dispatch import dispatch
 from coevo.search.worker import CandidateWorker, Weights, to_numpy, to_tensors
 from coevo.sim.gait import METRICS as GAIT_METRICS
 
 STATE = "sweep_state.pt"
-BASIS = "basis.npz"  # the basis a spectral sweep was made with, kept in its folder
-_PING = -1  # marks a future that waits for a restarted worker, not a candidate
 STATE_FORMAT = 1
 
 
@@ -105,27 +114,6 @@ def _controller(
     except RuntimeError as err:
         raise checkpoint.CheckpointError(f"{data['path']}: its networks do not load ({err})") from None
     return cfg, to_numpy(actor, critic), data["path"]
-
-
-def _with_run_basis(cfg: ExperimentConfig, run_dir: Location, resume: bool) -> ExperimentConfig:
-    """The config with the basis to use: on resume, the run's own copy where the configured file is not there.
-
-    A resumed sweep may start where the configured path means nothing (a new Ray job's working directory, another
-    machine): its folder carries the basis it was made with. A configured basis that differs from it is refused.
-    """
-    copy = run_dir / BASIS
-    if cfg.design.space != "spectral" or not resume or not copy.is_file():
-        return cfg
-    configured = Location.of(cfg.design.basis)
-    if configured.is_file():
-        if configured.read_bytes() != copy.read_bytes():
-            raise ConfigError(f"design.basis {configured} differs from the basis this sweep was made with ({copy})")
-        return cfg
-    local = copy.local
-    if local is None:
-        local = Path(tempfile.mkdtemp(prefix="coevo-basis-")) / BASIS
-        local.write_bytes(copy.read_bytes())
-    return dataclasses.replace(cfg, design=dataclasses.replace(cfg.design, basis=str(local)))
 
 
 def _start_z(cfg: ExperimentConfig, space: DesignSpace) -> np.ndarray:
@@ -254,10 +242,9 @@ def sweep(
 ) -> dict[str, Any]:
     """Run (or continue) the sweep of ``cfg`` in ``run_dir`` (a path or URI); returns its summary and best design."""
     import ray
-    from ray.exceptions import RayActorError, RayError
 
     run_dir = Location.of(run_dir)
-    stored_cfg, cfg = cfg, _with_run_basis(cfg, run_dir, resume)
+    stored_cfg, cfg = cfg, with_run_basis(cfg, run_dir)
     space = design_space(cfg)
     method = method_name(cfg)
     if not resume and (run_dir / STATE).exists():
@@ -280,7 +267,7 @@ def sweep(
     fixed_cols = {"experiment": sw.experiment or f"sweep-{method}", "run_id": run_dir.name, "method": method,
                   "terrain": cfg.terrain, "seed": sw.seed, "code_version": code_version(),
                   "config_hash": config_hash(stored_cfg)}  # fmt: skip
-    cluster.start(address, num_cpus=None if address else max(os.cpu_count() or 1, sw.workers * sw.worker_cpus))
+    joined = cluster.join(address, num_cpus=None if address else max(os.cpu_count() or 1, sw.workers * sw.worker_cpus))
     remote = ray.remote(num_cpus=sw.worker_cpus, max_restarts=-1, max_task_retries=0)(CandidateWorker)
     cfg_dict = to_dict(cfg)
     workers = [remote.remote(cfg_dict, i, space) for i in range(sw.workers)]  # the space as data: no file needed
@@ -293,51 +280,12 @@ def sweep(
             zs = np.asarray(state.es.ask()) if state.es is not None else np.zeros((sw.population, 0))
             ref = ray.put(state.weights)
             eval_seed = 1000 * sw.seed + 10 * g
-            pending = deque(range(len(zs)))
-            tries = [0] * len(zs)
-            done: dict[int, dict[str, Any]] = {}
-            futures: dict[Any, tuple[int, int]] = {}
-            idle = list(range(sw.workers))
-            try:
-                while pending or futures:
-                    while pending and idle:
-                        i, w = pending.popleft(), idle.pop()
-                        tries[i] += 1
-                        seed = 100_000 * (sw.seed + 1) + 100 * g + i
-                        futures[workers[w].evaluate_candidate.remote(ref, zs[i], eval_seed, seed)] = (i, w)
-                    ready, _ = ray.wait(list(futures), num_returns=1)
-                    i, w = futures.pop(ready[0])
-                    if i == _PING:  # a restarted worker answers: it takes candidates again
-                        try:
-                            ray.get(ready[0])
-                            idle.append(w)
-                        except RayError as err:
-                            _check_started(err, w)
-                            futures[workers[w].pid.remote()] = (_PING, w)
-                        continue
-                    try:
-                        done[i] = _succeeded(ray.get(ready[0]), tries[i])
-                        idle.append(w)
-                    except RayError as err:
-                        _check_started(err, w)
-                        if isinstance(err, RayActorError):
-                            futures[workers[w].pid.remote()] = (_PING, w)  # Ray restarts it; use it when it answers
-                        else:
-                            idle.append(w)
-                        if tries[i] < sw.attempts:
-                            pending.appendleft(i)
-                        else:
-                            done[i] = _failed(err, tries[i])
-            except KeyboardInterrupt:
-                interrupted = True
-                # Record what is in flight, then stop: the generation is redone on --resume, replacing these rows.
-                for f, (i, _) in futures.items():
-                    if i == _PING:
-                        continue
-                    try:
-                        done[i] = _succeeded(ray.get(f), tries[i])
-                    except RayError as err:
-                        done[i] = _failed(err, tries[i])
+            submit = functools.partial(_submit_candidate, ref, zs, eval_seed, 100_000 * (sw.seed + 1) + 100 * g)
+            got = dispatch(list(range(len(zs))), submit, sw.attempts, slots=workers, ping=lambda w: w.pid.remote(),
+                           label="sweep worker")  # fmt: skip
+            interrupted = got.interrupted  # the candidates in flight were collected: their rows are written
+            done = {i: _succeeded(o.result, o.attempts) if o.ok else _failed(o.error, o.attempts)
+                    for i, o in got.outcomes.items()}  # fmt: skip
             rows = [_candidate_row(fixed_cols, space, g, i, zs[i], done[i]) for i in sorted(done)]
             write_part(run_dir, "candidates", f"gen-{g:05d}", rows)
             if interrupted:
@@ -394,7 +342,7 @@ def sweep(
     finally:
         for w in workers:
             ray.kill(w)
-        if not address:
+        if joined:
             cluster.stop()
     return {
         "run_dir": str(run_dir),
@@ -409,23 +357,17 @@ def sweep(
     }
 
 
-class WorkerStartError(InputError):
-    """A sweep worker raised in its constructor: the cluster cannot run coevo as configured (install, config)."""
-
-
-def _check_started(err: Exception, worker: int) -> None:
-    # Restarting a worker whose constructor raises would loop forever: stop the sweep and say why.
-    if getattr(err, "actor_init_failed", False):
-        lines = [line.strip() for line in str(err).splitlines() if line.strip()]
-        raise WorkerStartError(f"sweep worker {worker} could not start: {lines[-1] if lines else err}") from None
+def _submit_candidate(ref: Any, zs: np.ndarray, eval_seed: int, seed0: int, i: int, worker: Any, attempt: int) -> Any:
+    # The seed is per candidate, not per attempt: a retried candidate repeats itself.
+    return worker.evaluate_candidate.remote(ref, zs[i], eval_seed, seed0 + i)
 
 
 def _succeeded(result: dict[str, Any], attempt: int) -> dict[str, Any]:
     return {**result, "status": "diverged" if result["diverged"] else "ok", "error": "", "attempt": attempt}
 
 
-def _failed(err: Exception, attempt: int) -> dict[str, Any]:
-    return {"status": "failed", "error": str(err).splitlines()[0][:500], "attempt": attempt}
+def _failed(error: str, attempt: int) -> dict[str, Any]:
+    return {"status": "failed", "error": error, "attempt": attempt}
 
 
 def _done(cfg: ExperimentConfig, state: _State) -> bool:

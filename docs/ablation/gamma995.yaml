@@ -1,0 +1,7 @@
+# Ablation: the default (unclipped_value.yaml) with a longer horizon (train.ppo.gamma: 0.995, ~200 steps).
+design: {space: fixed}
+sim: {threads: 1}
+train:
+  network: {distribution: gaussian, init_noise_std: 0.5}
+  ppo: {learning_rate: 0.0003, schedule: fixed, clip_value_loss: false, gamma: 0.995}
+  symmetry: {augmentation: false, mirror_loss: 0.0}

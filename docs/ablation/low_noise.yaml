@@ -1,0 +1,7 @@
+# Ablation: the default (unclipped_value.yaml) starting from less noise (train.network.init_noise_std: 0.25).
+design: {space: fixed}
+sim: {threads: 1}
+train:
+  network: {distribution: gaussian, init_noise_std: 0.25}
+  ppo: {learning_rate: 0.0003, schedule: fixed, clip_value_loss: false}
+  symmetry: {augmentation: false, mirror_loss: 0.0}

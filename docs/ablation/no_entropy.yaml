@@ -1,0 +1,7 @@
+# Ablation: the default (unclipped_value.yaml) with no entropy bonus (train.ppo.entropy_coef: 0).
+design: {space: fixed}
+sim: {threads: 1}
+train:
+  network: {distribution: gaussian, init_noise_std: 0.5}
+  ppo: {learning_rate: 0.0003, schedule: fixed, clip_value_loss: false, entropy_coef: 0.0}
+  symmetry: {augmentation: false, mirror_loss: 0.0}

@@ -1,0 +1,202 @@
+"""``coevo study`` on real Ray (local, and two nodes on loopback), real MyoLeg, real rsl-rl, real Parquet."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import psutil
+import pytest
+import yaml
+from test_sweep import TINY
+
+from coevo.cli import main
+from coevo.results import load as load_table
+from coevo.search import cluster
+from coevo.search.study import load_study, run_study
+
+ITERATIONS = 24
+
+
+@pytest.fixture
+def tiny_study(small_basis_file, tmp_path):
+    """A study of four tiny training runs (two designs x two seeds) over a tiny base config."""
+    base = tmp_path / "tiny.yaml"
+    sets = dict(s.split("=", 1) for s in TINY)
+    tree: dict = {}
+    for key, raw in {**sets, "design.basis": str(small_basis_file)}.items():
+        node = tree
+        *parents, leaf = key.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = yaml.safe_load(raw)
+    base.write_text(yaml.safe_dump(tree))
+    study = {
+        "name": "tiny",
+        "base": "tiny.yaml",
+        "set": {"train.iterations": ITERATIONS, "train.checkpoint_every": 4, "train.learn_threads": 1},
+        "grid": {"design": ["sde", "fixed"], "train.seed": [0, 1]},
+    }
+    path = tmp_path / "tiny-study.yaml"
+    path.write_text(yaml.safe_dump(study, sort_keys=False))
+    return path
+
+
+def _every_iteration_once(root, runs):
+    t = load_table(root, "training")
+    for run_id in runs:
+        its = sorted(t.iteration[t.run_id == run_id])
+        assert its == list(range(ITERATIONS)), (run_id, its)
+
+
+def test_a_study_file_becomes_runs_named_from_their_cells(tiny_study):
+    study = load_study(tiny_study)
+    assert [r.run_id for r in study.runs] == ["sde-seed0", "sde-seed1", "fixed-seed0", "fixed-seed1"]
+    fixed = study.runs[2]
+    assert fixed.cfg.design.space == "fixed" and fixed.cfg.train.seed == 0 and fixed.cfg.sim.num_envs == 4
+    assert study.runs[1].cfg.design.space == "spectral" and study.runs[1].cfg.train.seed == 1
+    assert fixed.budget == ITERATIONS * 4 * 8 and fixed.cpus == 1
+
+
+def test_the_shipped_studies_are_valid():
+    paper = load_study("paper")
+    assert len(paper.runs) == 60 and len({r.run_id for r in paper.runs}) == 60
+    methods = {r.cfg.terrain: set() for r in paper.runs}
+    for r in paper.runs:
+        methods[r.cfg.terrain].add(r.run_id.split("-")[0])
+    assert {"sde", "fixed", "direct"} <= methods["stair"]
+    assert {r.cfg.design.k for r in paper.runs} == {3, 5, 7, 9}
+    assert all(r.budget >= 3_000_000 for r in paper.runs)
+    debug = load_study("debug")
+    assert {r.kind for r in debug.runs} == {"train", "sweep"}
+
+
+@pytest.mark.parametrize(
+    ("study", "message"),
+    [
+        ({"grid": {"design": ["sde"], "train.sed": [0]}}, "run sde-sed0 .*unknown config key 'train.sed'"),
+        ({"grid": {"design": ["sde"], "train.seed": ["zero"]}}, "run sde-seedzero .*train.seed"),
+        ({"grid": {"design": ["moon"]}}, "design 'moon' is not a shipped config"),
+        ({"base": "nothing", "grid": {"terrain": ["walk"]}}, "base 'nothing' is not a shipped config"),
+        ({"grid": {}}, "empty grid"),
+        ({"grid": {"terrain": []}}, "axis 'terrain' needs a non-empty list"),
+        ({}, "no runs"),
+        ({"grid": {"train.seed": [0, 0]}}, "run seed0 .*appears twice"),
+        ({"grid": {"terrain": ["walk"]}, "runs": [{"name": "walk"}]}, "run walk .*appears twice"),
+        ({"grid": {"terrain": ["walk"]}, "kind": "evolve"}, "kind must be one of train, sweep"),
+        ({"grid": {"terrain": ["walk"]}, "budget": -3}, "budget must be a positive"),
+        ({"grid": {"terrain": ["walk"]}, "seeds": 3}, "unknown key 'seeds'"),
+    ],
+)
+def test_bad_study_files_get_one_line_errors(study, message, tmp_path, capsys):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(study))
+    assert main(["study", str(path), "--plan"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert __import__("re").search(message, err), err
+
+
+def test_study_arguments_are_checked(tiny_study, tmp_path, capsys):
+    assert main(["study"]) == 2
+    assert main(["study", str(tiny_study), "--resume", str(tmp_path)]) == 2
+    assert main(["study", "--resume", str(tmp_path / "none")]) == 2
+    assert "no study-plan.json" in capsys.readouterr().err
+    assert main(["study", "no-such-study"]) == 2
+
+
+def _executing(root_pid):
+    """Ray workers below ``root_pid`` running a study run now."""
+    found = []
+    for p in psutil.Process(root_pid).children(recursive=True):
+        try:
+            if any("execute" in part and part.startswith("ray::") for part in p.cmdline()):
+                found.append(p)
+        except psutil.Error:
+            continue
+    return found
+
+
+def test_two_nodes_a_killed_run_is_retried_and_every_iteration_is_once(tiny_study, tmp_path, monkeypatch):
+    from ray.cluster_utils import Cluster
+
+    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # every Ray port on 127.0.0.1
+    c = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
+    root = tmp_path / "root"
+    stop, killed = threading.Event(), []
+
+    def kill_one_after_its_first_checkpoint():
+        while not stop.is_set():
+            for run in ("sde-seed0", "fixed-seed0"):
+                if (root / run / "model_4.pt").exists():
+                    for p in _executing(os.getpid()):
+                        p.send_signal(signal.SIGKILL)
+                        killed.append(run)
+                        return
+            time.sleep(0.02)
+
+    try:
+        c.add_node(num_cpus=1)
+        c.wait_for_nodes()
+        killer = threading.Thread(target=kill_one_after_its_first_checkpoint, daemon=True)
+        killer.start()
+        result = run_study(load_study(tiny_study), root, address=c.address)
+    finally:
+        stop.set()
+        cluster.stop()
+        c.shutdown()
+    assert killed, "no run was killed"
+    assert result["ok"] == 4 and result["failed"] == 0
+    runs = load_table(root, "runs")
+    assert sorted(runs.run_id) == ["fixed-seed0", "fixed-seed1", "sde-seed0", "sde-seed1"]
+    assert (runs.status == "ok").all() and (runs.attempts >= 1).all()
+    assert (runs.attempts == 2).sum() >= 1  # the killed run ran again
+    assert runs.node.nunique() == 2  # runs on both nodes
+    _every_iteration_once(root, runs.run_id)
+    assert (runs.env_steps == ITERATIONS * 32).all()
+
+
+def test_a_killed_driver_resumes_and_skips_finished_runs(tiny_study, tmp_path):
+    root = tmp_path / "root"
+    args = [sys.executable, "-m", "coevo.cli", "study", str(tiny_study), "--local", "--out", str(root)]
+    proc = subprocess.Popen(
+        args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy(), start_new_session=True
+    )
+    try:
+        deadline = time.time() + 300
+        while True:  # until one run is finished and another is partway
+            assert proc.poll() is None and time.time() < deadline, "the study did not get going"
+            table = load_table(root, "runs") if (root / "runs").exists() else None
+            if table is not None and (table.status == "ok").sum() >= 1 and list(root.glob("*/model_4.pt")):
+                break
+            time.sleep(0.1)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the driver and its local Ray with it
+        proc.wait()
+    finished = load_table(root, "runs").query("status == 'ok'").run_id.tolist()
+    stamps = {r: sorted((p.name, p.stat().st_mtime_ns) for p in (root / r / "training").iterdir()) for r in finished}
+    assert main(["study", "--resume", str(root), "--local", "--json"]) == 0
+    runs = load_table(root, "runs")
+    assert (runs.status == "ok").all() and len(runs) == 4
+    _every_iteration_once(root, runs.run_id)
+    for r in finished:  # a finished run is not touched again
+        assert sorted((p.name, p.stat().st_mtime_ns) for p in (root / r / "training").iterdir()) == stamps[r]
+    plan = json.loads((root / "study-plan.json").read_text())
+    assert [r["run_id"] for r in plan["runs"]] == ["sde-seed0", "sde-seed1", "fixed-seed0", "fixed-seed1"]
+    # Running the study again finds its runs: nothing is left to do.
+    assert run_study(load_study(tiny_study), root)["skipped"] == 4
+
+
+def test_a_changed_run_in_an_existing_root_is_refused(tiny_study, tmp_path):
+    root = tmp_path / "root"
+    (root).mkdir()
+    study = load_study(tiny_study)
+    (root / "study-plan.json").write_text(json.dumps(study.to_plan()))
+    text = yaml.safe_load(tiny_study.read_text())
+    text["set"]["train.ppo.gamma"] = 0.9
+    tiny_study.write_text(yaml.safe_dump(text))
+    with pytest.raises(Exception, match="run sde-seed0 is stored with another config"):
+        run_study(load_study(tiny_study), root)
