@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.coevo-installed
 CONFIG ?= default
 OUT    ?=
 
-.PHONY: install test gl lint bench basis sweep clean
+.PHONY: install test gl lint bench basis sweep paper clean
 
 install: $(STAMP)
 
@@ -56,6 +56,23 @@ ifeq ($(RAY_ADDRESS),)
 else
 	$(VENV)/bin/coevo sweep --submit --address "$(RAY_ADDRESS)" --config $(CONFIG) --out $(OUT)
 endif
+
+# The paper's whole matrix (coevo study paper: 60 runs of 3 M env steps), then its report. With RAY_ADDRESS (the
+# cluster's job API) it is submitted there as a Ray job (OUT: an absolute path on the cluster or a URI); without it,
+# it refuses with the estimated hours for this machine unless LOCAL=1.
+PAPER_OUT ?= $(if $(OUT),$(OUT),results/study-paper)
+paper: $(STAMP)
+ifneq ($(RAY_ADDRESS),)
+	@case "$(PAPER_OUT)" in /*|*://*) ;; *) echo "make paper: with RAY_ADDRESS set, OUT must be an absolute path or a URI"; exit 2;; esac
+	$(VENV)/bin/coevo study paper --submit --address "$(RAY_ADDRESS)" --out $(PAPER_OUT)
+else ifneq ($(LOCAL),1)
+	@$(VENV)/bin/coevo study paper --plan --estimate | tail -n 4
+	@echo "make paper: no RAY_ADDRESS; the estimate above is this machine's. LOCAL=1 make paper runs it here anyway."
+	@exit 2
+else
+	$(VENV)/bin/coevo study paper --local --out $(PAPER_OUT)
+endif
+	$(VENV)/bin/coevo report $(PAPER_OUT) --frames 0
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -257,6 +257,10 @@ def cmd_bench(args: argparse.Namespace) -> None:
 
         _offscreen_gl()
         figures, text = run_render_bench(args.seconds, args.width, args.height)
+    elif args.what == "study":
+        from coevo.search.bench import run_study_bench
+
+        figures, text = run_study_bench(_config(args), args.runs, args.run_iterations, args.seconds)
     elif args.what == "sweep":
         from coevo.search.bench import run_sweep_bench
 
@@ -451,8 +455,16 @@ def cmd_study(args: argparse.Namespace) -> None:
         raise ConfigError("give a STUDY (a file or a shipped study's name), or --resume ROOT, not both")
     if args.resume and args.out:
         raise ConfigError("--resume ROOT continues that study in ROOT: drop --out")
+    if args.submit:
+        from coevo.search.study import load_study
+        from coevo.search.submit import submit_study
+
+        if args.local:
+            raise ConfigError("--submit sends the study to a cluster; --local runs it here: choose one")
+        study = None if args.resume else load_study(args.study)
+        raise SystemExit(submit_study(study, args.out, args.address, args.resume, stream=sys.stderr))
     result, text = study_command(args.study, args.out, args.resume, None if args.local else args.address,
-                                 plan_only=args.plan, stream=sys.stderr)  # fmt: skip
+                                 plan_only=args.plan, stream=sys.stderr, with_estimate=args.estimate)  # fmt: skip
     _emit(args, result, text)
     if result.get("interrupted"):
         raise SystemExit(130)
@@ -543,8 +555,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="the study's results root, a path or a URI (default: results/study-<name>)")
     p.add_argument("--resume", metavar="ROOT", help="finish the study stored in ROOT (skips complete runs)")
     p.add_argument("--local", action="store_true", help="start Ray on this machine (loopback), ignoring RAY_ADDRESS")
-    p.add_argument("--address", help="Ray cluster to join (default: RAY_ADDRESS)")
-    p.add_argument("--plan", action="store_true", help="list the runs and what they cost; run nothing")
+    p.add_argument("--address", help="Ray cluster to join, or with --submit its job API (default: RAY_ADDRESS)")
+    p.add_argument("--submit", action="store_true", help="submit it as a Ray job to the cluster; follow its logs")
+    p.add_argument("--plan", action="store_true", help="list the runs and their budgets; run nothing")
+    p.add_argument("--estimate", action="store_true", help="with --plan: hours and dollars, from a 1 s measurement")
     _common(p, config=False)
 
     p = add("report", cmd_report, "an HTML page of figures and tables for training runs and sweeps")
@@ -586,8 +600,8 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--list", action="store_true", help="list the shipped configs")
 
-    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim | train | learn | sweep | render`")
-    p.add_argument("what", choices=["sim", "train", "learn", "sweep", "render"], help="what to benchmark")
+    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim | train | learn | sweep | study | render`")
+    p.add_argument("what", choices=["sim", "train", "learn", "sweep", "study", "render"], help="what to benchmark")
     p.add_argument("--rounds", type=int, help="rounds over all rows; each row keeps its best (sim: 3, train: 2)")
     g = p.add_argument_group("sim")
     g.add_argument("--envs", type=int, nargs="+", default=[1, 16, 64], help="batch sizes N")
@@ -604,6 +618,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--out", default="results/bench-learn", help="folder of the runs (<out>/<config name>/)")
     g = p.add_argument_group("sweep (the config's sweep section; --seconds for raw mj_step)")
     g.add_argument("--generations", type=int, default=3, help="generations per sweep, the first a warm-up")
+    g = p.add_argument_group("study (the config's runs by hand, then as a study; --seconds for raw mj_step)")
+    g.add_argument("--runs", type=int, default=2, help="training runs, one CPU each")
+    g.add_argument("--run-iterations", type=int, default=40, help="iterations of each run")
     g = p.add_argument_group("render (--seconds per measurement)")
     g.add_argument("--width", type=int, default=640)
     g.add_argument("--height", type=int, default=480)

@@ -6,9 +6,11 @@ import numpy as np
 import pyarrow.dataset as ds
 import pyarrow.fs as pafs
 import pytest
+import yaml
 from test_sweep import TINY, keys
 
 from coevo.cli import main
+from coevo.config import to_dict
 from coevo.errors import InputError
 from coevo.experiment import load
 from coevo.location import Location
@@ -96,10 +98,45 @@ def test_a_sweep_writes_to_s3_and_resumes_there(s3, small_basis_file):
     assert main([*rollout, "--set", f"design.basis={small_basis_file}"]) == 0
 
 
+def test_train_writes_to_s3_and_resumes_from_there(s3, small_basis_file):
+    run = f"s3://{BUCKET}/train/tiny"
+    sets = [*TINY, f"design.basis={small_basis_file}", "train.checkpoint_every=2", "train.keep_checkpoints=2"]
+    assert main(["train", "--out", run, *[f"--set={s}" for s in [*sets, "train.iterations=5"]]]) == 0
+    stored = _objects(s3, "train/tiny/")
+    assert [k for k in stored if "model_" in k] == ["train/tiny/model_2.pt", "train/tiny/model_4.pt"]  # pruned there
+    assert {"train/tiny/config.yaml", "train/tiny/learned_design.json", "train/tiny/basis.npz"} <= set(stored)
+    assert load_table(run, "training").iteration.tolist() == list(range(5))
+    # Resumed from the URI alone (a fresh working copy, as on another node), with a larger budget.
+    assert main(["train", "--resume", run, "--set", "train.iterations=8"]) == 0
+    assert load_table(run, "training").iteration.tolist() == list(range(8))  # every iteration once
+    assert main(["eval", run, "--episodes", "1"]) == 2  # eval reads local checkpoints: named, not a traceback
+
+
+def test_a_study_on_s3_runs_and_reports_from_the_bucket(s3, small_basis_file, tmp_path):
+    from coevo.analysis.report import report
+    from coevo.search.study import load_study, run_study
+
+    base = tmp_path / "tiny.yaml"
+    sets = [*TINY, f"design.basis={small_basis_file}", "train.iterations=4", "train.checkpoint_every=2"]
+    base.write_text(yaml.safe_dump(to_dict(load("default", sets))))
+    study = tmp_path / "s3-study.yaml"
+    study.write_text(yaml.safe_dump({"name": "s3", "base": "tiny.yaml", "grid": {"design": ["sde", "fixed"]}}))
+    root = f"s3://{BUCKET}/studies/s3"
+    result = run_study(load_study(study), root)
+    assert result["ok"] == 2
+    runs = load_table(root, "runs")
+    assert sorted(runs.run_id) == ["fixed", "sde"] and (runs.status == "ok").all()
+    assert all(f.startswith(root) for f in runs.folder)
+    stored = _objects(s3, "studies/s3/")
+    assert "studies/s3/study-plan.json" in stored and "studies/s3/sde/model_3.pt" in stored
+    assert load_table(root, "training").groupby("run_id").iteration.max().tolist() == [3, 3]
+    page = report([root], tmp_path / "report", frames=0)
+    assert "study grid" in page["figures"] and (tmp_path / "report" / "study-grid.png").stat().st_size > 0
+    assert "Study s3: grid" in (tmp_path / "report" / "summary.md").read_text()
+
+
 def test_uris_that_cannot_work_are_refused_before_any_work(s3, tmp_path, capsys):
     with pytest.raises(InputError, match="nosuch://x: not a filesystem URI"):
         Location.of("nosuch://x")
-    assert main(["train", "--out", f"s3://{BUCKET}/train", "--set", "train.iterations=1"]) == 2
-    assert "training writes to a local folder" in capsys.readouterr().err
     assert main(["sweep", "--resume", f"s3://{BUCKET}/nothing-here", "--local"]) == 2
     assert "no config.yaml" in capsys.readouterr().err

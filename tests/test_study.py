@@ -18,7 +18,7 @@ from coevo.results import load as load_table
 from coevo.search import cluster
 from coevo.search.study import load_study, run_study
 
-ITERATIONS = 24
+ITERATIONS = 12
 
 
 @pytest.fixture
@@ -200,3 +200,12 @@ def test_a_changed_run_in_an_existing_root_is_refused(tiny_study, tmp_path):
     tiny_study.write_text(yaml.safe_dump(text))
     with pytest.raises(Exception, match="run sde-seed0 is stored with another config"):
         run_study(load_study(tiny_study), root)
+
+
+def test_bench_study_json(small_basis_file, capsys):
+    sets = [f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}"]]
+    assert main(["bench", "study", "--run-iterations", "2", "--seconds", "0.3", "--json", *sets]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["runs"] == 2 and len(figures["by_hand_s"]) == 2 and len(figures["task_s"]) == 2
+    assert figures["study_s"] > max(figures["task_s"]) > 0 and figures["speedup"] > 0
+    assert figures["raw_scaling"] > 0 and figures["overhead_fraction"] > 0

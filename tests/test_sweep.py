@@ -230,7 +230,10 @@ def test_a_worker_that_cannot_start_stops_the_sweep_with_its_error(small_basis_f
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=200 * 1024**2,
              runtime_env={"env_vars": {"MUJOCO_GL": "no-such-backend"}})  # fmt: skip
     start = time.time()
-    with pytest.raises(WorkerStartError, match="sweep worker .* could not start: .*MUJOCO_GL"):
-        sweep(tiny(small_basis_file, "sweep.pretrain_iterations=0"), tmp_path / "broken")
-    assert time.time() - start < 120  # stopped, not restarting the worker forever
-    assert not ray.is_initialized()
+    try:
+        with pytest.raises(WorkerStartError, match="sweep worker .* could not start: .*MUJOCO_GL"):
+            sweep(tiny(small_basis_file, "sweep.pretrain_iterations=0"), tmp_path / "broken")
+        assert time.time() - start < 120  # stopped, not restarting the worker forever
+        assert ray.is_initialized()  # a Ray the sweep did not start is left as it was (a study's task runs sweeps)
+    finally:
+        ray.shutdown()

@@ -201,6 +201,104 @@ def _frames(run: Run, n: int, out: Path, missing: list[str]) -> dict[str, Any] |
     return {"image": path, **summary}
 
 
+def _final_of(rows: pd.DataFrame) -> float:
+    """A training run's final return: the mean over the last tenth of its iterations."""
+    t = rows.sort_values("iteration")["return_mean"].dropna()
+    return float(t.tail(max(1, len(t) // 10)).mean()) if len(t) else math.nan
+
+
+def _k_of(method: str) -> int | None:
+    """The k of an SDE run from its method name (``sde`` is k = 5, ``sde-k3`` k = 3); None for other methods."""
+    if method == "sde":
+        return 5
+    if method.startswith("sde-k") and method[5:].isdigit():
+        return int(method[5:])
+    return None
+
+
+@dataclass
+class StudySection:
+    """A study root's figures (one per grid, the radars, return against k) and a table per figure."""
+
+    name: str
+    figures: dict[str, Path]
+    captions: dict[str, str]
+    tables: dict[str, pd.DataFrame]
+
+
+def study_section(root: Location, out: Path, missing: list[str]) -> StudySection | None:
+    """The paper's figures for a ``coevo study`` root (its ``runs`` table), or None when ``root`` is no study.
+
+    Per grid of the study: return against env steps, one panel per terrain, one line per method, mean and 95 %
+    interval over seeds (Figure 3 for ``figure3``; a grid without ``sde`` is drawn against the study's ``sde``
+    runs on its terrains, as the triad, symmetry and k ablations are). Radars as small multiples, one per
+    (method, terrain), the learned design's mean over seeds. Return against k where several k ran. Each figure's
+    table: final return (mean over a run's last tenth of iterations) per method and terrain, mean ± 95 % interval.
+    """
+    if not root.files("runs/*.parquet"):
+        return None
+    runs = load(root, "runs")
+    runs = runs[(runs["kind"] == "train") & (runs["folder"].str.len() > 0)]
+    name = str(runs["experiment"].iloc[0]) if len(runs) else root.name
+    try:
+        training = load(root, "training")
+    except InputError:
+        missing.append(f"study {name}: no training rows yet")
+        return StudySection(name, {}, {}, {})
+    training = training[training["run_id"].isin(set(runs["run_id"]))]
+    finals = pd.DataFrame([{"run_id": rid, "method": g["method"].iloc[0], "terrain": g["terrain"].iloc[0],
+                            "seed": int(g["seed"].iloc[0]), "final_return": _final_of(g)}
+                           for rid, g in training.groupby("run_id")])  # fmt: skip
+    section = StudySection(name, {}, {}, {})
+    if finals.empty:
+        missing.append(f"study {name}: no training rows yet")
+        return section
+    for group in dict.fromkeys(runs["group"]):
+        mine = runs[runs["group"] == group]
+        ids = set(mine["run_id"])
+        if "sde" not in set(mine["method"]):  # an ablation: against the study's sde runs on its terrains
+            ids |= set(runs.loc[(runs["method"] == "sde") & runs["terrain"].isin(set(mine["terrain"])), "run_id"])
+        rows = training[training["run_id"].isin(ids)]
+        if rows.empty:
+            missing.append(f"study {name}: grid {group} has no training rows yet")
+            continue
+        key = f"study {group}"
+        section.figures[key] = figures.terrain_curves(rows, out / f"study-{_slug(group)}.png", f"{name}: {group}")
+        section.captions[key] = (f"Grid {group} of study {name}: mean episode return per terrain and method, mean "
+                                 "over seeds with the 95 % interval.")  # fmt: skip
+        section.tables[key] = _final_table(finals[finals["run_id"].isin(ids)])
+    designs: dict[str, list[dict[str, Any]]] = {}
+    for _, r in runs.iterrows():
+        f = Location.of(r["folder"]) / "learned_design.json"
+        if f.is_file():
+            d = json.loads(f.read_text())
+            if d.get("dim") and d.get("groups"):
+                designs.setdefault(f"{r['method']} on {r['terrain']}", []).append(d["groups"])
+    if designs:
+        mean = {label: {g: {p: float(np.mean([d[g][p] for d in ds])) for p in ds[0][g]} for g in ds[0]}
+                for label, ds in designs.items()}  # fmt: skip
+        section.figures["study radars"] = figures.radar_grid(mean, out / "study-radars.png")
+        section.captions["study radars"] = ("RQ2 and RQ3: each method's learned design (the design policy's mean, "
+                                            "averaged over seeds), one radar per method and terrain.")  # fmt: skip
+    k = finals.assign(k=finals["method"].map(_k_of)).dropna(subset=["k"])
+    k = k[k["terrain"] == "walk"] if "walk" in set(k["terrain"]) else k
+    if k["k"].nunique() > 1:
+        section.figures["study k"] = figures.k_curve(k, out / "study-k.png")
+        section.captions["study k"] = "RQ4: final return against k, each seed and the mean with its 95 % interval."
+        section.tables["study k"] = _final_table(k)
+    return section
+
+
+def _final_table(finals: pd.DataFrame) -> pd.DataFrame:
+    rows = []
+    for (method, terrain), g in finals.groupby(["method", "terrain"], sort=True):
+        mean, half = figures.ci95(g["final_return"])
+        text = f"{mean:.1f} ± {half:.1f}" if half == half else f"{mean:.1f}"
+        rows.append({"method": method, "terrain": terrain, "seeds": len(g), "final_return": mean,
+                     "ci95": half, "final return (mean ± 95 %)": text})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
 def _slug(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
 
@@ -239,6 +337,11 @@ def report(
         made["evolved triads"] = figures.triad_radar(designs, out / "radar.png")
     else:
         missing.append("triad radar: no run has a design yet")
+    sections = [sec for d in dirs if (sec := study_section(Location.of(d), out, missing)) is not None]
+    captions = dict(_CAPTIONS)
+    for sec in sections:
+        made.update(sec.figures)
+        captions.update(sec.captions)
     gaits = {}
     for r in runs if frames > 0 else []:
         shot = _frames(r, frames, out, missing)
@@ -250,9 +353,14 @@ def report(
             summary.loc[summary["run"] == label, f"gait_{k}"] = v
     summary.to_csv(out / "summary.csv", index=False)
     aggregate = _aggregate(summary)
-    md = ["# coevo report", "", "## By method", "", _markdown(aggregate), "", "## By run", "", _markdown(summary)]
+    md = ["# coevo report", ""]
+    for sec in sections:
+        for key, table in sec.tables.items():
+            md += [f"## Study {sec.name}: {key.removeprefix('study ')}", "", _markdown(table), ""]
+            table.to_csv(out / f"{_slug(key)}.csv", index=False)
+    md += ["## By method", "", _markdown(aggregate), "", "## By run", "", _markdown(summary)]
     (out / "summary.md").write_text("\n".join(md) + "\n")
-    page = _html(dirs, made, aggregate, summary, gaits, missing, threshold)
+    page = _html(dirs, made, captions, aggregate, summary, gaits, missing, threshold, sections)
     (out / "index.html").write_text(page)
     return {"page": str(out / "index.html"), "figures": {k: str(v) for k, v in made.items()},
             "frames": {k: str(v["image"]) for k, v in gaits.items()}, "runs": len(runs), "missing": missing,
@@ -279,8 +387,9 @@ _CAPTIONS = {
 }
 
 
-def _html(dirs: Sequence[str | Path], made: dict[str, Path], aggregate: pd.DataFrame, summary: pd.DataFrame,
-          gaits: dict[str, dict[str, Any]], missing: list[str], threshold: float) -> str:  # fmt: skip
+def _html(dirs: Sequence[str | Path], made: dict[str, Path], captions: dict[str, str], aggregate: pd.DataFrame,
+          summary: pd.DataFrame, gaits: dict[str, dict[str, Any]], missing: list[str], threshold: float,
+          sections: Sequence[StudySection] = ()) -> str:  # fmt: skip
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'><title>coevo report</title>",
         "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}table{border-collapse:collapse;"
@@ -288,13 +397,19 @@ def _html(dirs: Sequence[str | Path], made: dict[str, Path], aggregate: pd.DataF
         "<h1>coevo report</h1>",
         f"<p>{html.escape(', '.join(map(str, dirs)))} — {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
         f"return threshold {threshold:g}</p>",
+        *[
+            f"<h2>Study {html.escape(sec.name)}: {html.escape(k.removeprefix('study '))}</h2>"
+            + t.drop(columns=["final_return", "ci95"]).to_html(index=False, na_rep="—")
+            for sec in sections
+            for k, t in sec.tables.items()
+        ],  # fmt: skip
         "<h2>Summary by method</h2>",
         aggregate.to_html(index=False, float_format=lambda v: f"{v:.4g}", na_rep="—"),
         "<h2>Summary by run</h2>",
         summary.to_html(index=False, float_format=lambda v: f"{v:.4g}", na_rep="—"),
     ]
     for name, path in made.items():
-        parts += [f"<h2>{html.escape(name.capitalize())}</h2>", f"<p>{_CAPTIONS[name]}</p>", _img(path)]
+        parts += [f"<h2>{html.escape(name.capitalize())}</h2>", f"<p>{html.escape(captions[name])}</p>", _img(path)]
     if gaits:
         parts.append("<h2>Gaits</h2><p>Each run's best design walking with its controller (side view, the first "
                      "1.5 s or until it falls), and that rollout's gait metrics.</p>")  # fmt: skip

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -202,6 +203,102 @@ def triad_radar(designs: dict[str, dict[str, dict[str, float]]], path: str | Pat
         ax.set_title({"sigma": "σ strength", "nu": "ν velocity", "kappa": "κ stiffness"}[param], pad=18)
     axes[0].legend(loc="upper left", bbox_to_anchor=(-0.35, 1.18), fontsize=7)
     fig.suptitle("Evolved triads per muscle group (multipliers of the model's values)")
+    return _save(fig, path)
+
+
+_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
+
+
+def ci95(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and half-width of the 95 % interval over seeds (Student's t; NaN half-width for one value)."""
+    v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
+    if len(v) == 0:
+        return math.nan, math.nan
+    if len(v) == 1:
+        return float(v[0]), math.nan
+    df = len(v) - 1
+    t = _T975[df - 1] if df <= len(_T975) else 1.96 + 2.4 / df
+    return float(v.mean()), float(t * v.std(ddof=1) / np.sqrt(len(v)))
+
+
+def terrain_curves(training: pd.DataFrame, path: str | Path, title: str, window: int = 20) -> Path:
+    """One panel per terrain, one line per method: return against env steps, mean over seeds, band its 95 % CI.
+
+    Each run's return (rolling mean over ``window`` iterations) is interpolated onto a grid up to the shortest
+    run of its (method, terrain).
+    """
+    if training.empty:
+        raise ValueError("terrain_curves: the training table is empty")
+    terrains = sorted(training["terrain"].unique(), key=lambda t: ("walk", "rough", "hilly", "stair").index(t)
+                      if t in ("walk", "rough", "hilly", "stair") else 9)  # fmt: skip
+    fig, axes = plt.subplots(1, len(terrains), figsize=(4.6 * len(terrains), 3.8), squeeze=False)
+    for ax, terrain in zip(axes[0], terrains, strict=True):
+        for method, group in training[training["terrain"] == terrain].groupby("method", sort=True):
+            runs = [r.sort_values("iteration") for _, r in group.groupby("run_id")]
+            grid = np.linspace(max(r["env_steps"].min() for r in runs), min(r["env_steps"].max() for r in runs), 200)
+            ys = np.array([np.interp(grid, r["env_steps"], _rolling(r["return_mean"].ffill(), window)) for r in runs])
+            line = ax.plot(grid / 1e6, ys.mean(axis=0), label=f"{method} ({len(runs)} seeds)")[0]
+            if len(runs) > 1:
+                half = np.array([ci95(col)[1] for col in ys.T])
+                ax.fill_between(grid / 1e6, ys.mean(axis=0) - half, ys.mean(axis=0) + half, color=line.get_color(),
+                                alpha=0.2)  # fmt: skip
+        ax.set_title(terrain)
+        ax.set_xlabel("env steps (millions)")
+        ax.set_ylabel("mean episode return")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{title}: mean over seeds, band 95 % interval (rolling mean over {window} iterations)")
+    return _save(fig, path)
+
+
+def radar_grid(designs: dict[str, dict[str, dict[str, float]]], path: str | Path) -> Path:
+    """Small multiples: one radar per design (``{label: {group: {param: value}}}``), σ, ν and κ as its three lines.
+
+    Readable where one radar of a dozen overlaid designs is not; the dotted circle is the unmodified body (1.0).
+    """
+    if not designs:
+        raise ValueError("radar_grid: no designs")
+    cols = min(4, len(designs))
+    rows = -(-len(designs) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), subplot_kw={"projection": "polar"},
+                             squeeze=False)  # fmt: skip
+    for ax, (label, groups) in zip(axes.flat, designs.items(), strict=False):
+        names = sorted(groups)
+        angles = np.linspace(0, 2 * np.pi, len(names), endpoint=False)
+        closed = np.append(angles, angles[0])
+        ax.plot(closed, np.ones(len(closed)), color="black", lw=0.8, ls=":")
+        for param, name in (("sigma", "σ"), ("nu", "ν"), ("kappa", "κ")):
+            values = np.array([groups[n].get(param, np.nan) for n in names])
+            ax.plot(closed, np.append(values, values[0]), lw=1.1, label=name)
+        ax.set_ylim(0.5, 2.0)
+        ax.set_yticks([1.0, 1.5, 2.0])
+        ax.tick_params(axis="y", labelsize=6)
+        ax.set_xticks(angles)
+        ax.set_xticklabels(names if len(names) <= 40 else [], fontsize=4)
+        ax.set_title(label, fontsize=9, pad=14)
+        ax.legend(fontsize=6, loc="lower left", bbox_to_anchor=(-0.15, -0.12))
+    for ax in list(axes.flat)[len(designs) :]:
+        ax.axis("off")
+    fig.suptitle("Triads per muscle group (multipliers; dotted: unmodified)", fontsize=10)
+    return _save(fig, path)
+
+
+def k_curve(finals: pd.DataFrame, path: str | Path) -> Path:
+    """Final return against the latent dimension k: each seed (dots) and the mean with its 95 % interval."""
+    if finals.empty:
+        raise ValueError("k_curve: no runs")
+    fig, ax = plt.subplots(figsize=(5, 3.8))
+    ks = sorted(finals["k"].unique())
+    stats = [ci95(finals.loc[finals["k"] == k, "final_return"]) for k in ks]
+    ax.plot(finals["k"], finals["final_return"], "o", alpha=0.4, label="seeds")
+    ax.errorbar(ks, [m for m, _ in stats], yerr=[0 if h != h else h for _, h in stats], fmt="-s", capsize=4,
+                label="mean, 95 % interval")  # fmt: skip
+    ax.set_xticks(ks)
+    ax.set_xlabel("k (basis vectors per parameter)")
+    ax.set_ylabel("final return")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Return against k")
     return _save(fig, path)
 
 

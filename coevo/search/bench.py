@@ -82,3 +82,93 @@ def run_sweep_bench(cfg: ExperimentConfig, generations: int = 3, seconds: float 
         f"2 workers / 1 worker: ×{speedup:.2f}; scaling efficiency (over raw's ×{ceiling:.2f}): {speedup / ceiling:.2f}"
     )
     return figures, "\n".join(lines)
+
+
+def run_study_bench(cfg: ExperimentConfig, runs: int = 2, iterations: int = 40, seconds: float = 2.0
+                    ) -> tuple[dict[str, Any], str]:  # fmt: skip
+    """``coevo bench study``: the same small training runs by hand one after another, then through ``coevo study``.
+
+    In one sitting: raw ``mj_step`` on 1 and 2 threads (the machine's 1 → 2 ceiling); ``runs`` training runs of
+    ``iterations`` each (one sim thread, seeds 0, 1, …) by :func:`coevo.rl.train.train` in sequence; the same runs
+    as a study on a local Ray of as many CPUs as runs. Reported: the study's speed-up over the sequence, beside the
+    ceiling; the scheduling overhead, i.e. the study's wall time beyond its longest run (task start, imports,
+    the driver's books) as a share of the mean run time; and Ray's start, paid once per study.
+    """
+    import time
+
+    from coevo.rl.train import train
+    from coevo.search import cluster
+    from coevo.search.study import Study, StudyRun, run_study
+
+    if runs < 1 or iterations < 1:
+        raise InputError("--runs and --run-iterations must be >= 1")
+    cfgs = [
+        dataclasses.replace(
+            cfg,
+            sim=dataclasses.replace(cfg.sim, threads=1),
+            train=dataclasses.replace(
+                cfg.train,
+                iterations=iterations,
+                env_steps=None,
+                learn_threads=1,
+                seed=i,
+                checkpoint_every=max(iterations, 1),
+            ),
+        )  # fmt: skip
+        for i in range(runs)
+    ]
+    raw = {t: bench_raw(cfg.terrain, seconds, t).wall for t in (1, 2)}
+    with tempfile.TemporaryDirectory(prefix="coevo-bench-study-") as tmp:
+        start = time.perf_counter()
+        by_hand = []
+        for i, c in enumerate(cfgs):
+            t0 = time.perf_counter()
+            train(c, Path(tmp) / "by-hand" / f"run{i}")
+            by_hand.append(time.perf_counter() - t0)
+            print(f"bench study: run {i + 1}/{runs} by hand: {by_hand[-1]:.1f} s", file=sys.stderr)
+        sequence = time.perf_counter() - start
+        t0 = time.perf_counter()
+        cluster.start(None, num_cpus=runs)
+        ray_start = time.perf_counter() - t0
+        study = Study("bench", 1, tuple(StudyRun(f"run{i}", "bench", {"train.seed": i}, "train", c)
+                                        for i, c in enumerate(cfgs)), "")  # fmt: skip
+        try:
+            t0 = time.perf_counter()
+            run_study(study, Path(tmp) / "study")
+            studied = time.perf_counter() - t0
+        finally:
+            cluster.stop()
+        tasks = load_table(Path(tmp) / "study", "runs")["wall_s"].tolist()
+    ceiling = raw[2] / raw[1]
+    overhead = studied - max(tasks)
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.system()}"
+    figures = {
+        "machine": machine,
+        "runs": runs,
+        "iterations": iterations,
+        "env_steps_per_run": iterations * cfg.sim.num_envs * cfg.train.steps_per_env,
+        "raw_mj_step_per_s": {"1": raw[1], "2": raw[2]},
+        "raw_scaling": ceiling,
+        "by_hand_s": by_hand,
+        "sequence_s": sequence,
+        "ray_start_s": ray_start,
+        "study_s": studied,
+        "task_s": tasks,
+        "speedup": sequence / studied,
+        "speedup_with_ray_start": sequence / (studied + ray_start),
+        "overhead_s": overhead,
+        "overhead_fraction": overhead / (sum(tasks) / len(tasks)),
+    }
+    lines = [
+        f"coevo bench study — {runs} training runs of {iterations} iterations ({figures['env_steps_per_run']:,} env "
+        f"steps, 1 sim thread each), {machine}",
+        f"raw mj_step: {raw[1]:.0f} (1 thread), {raw[2]:.0f} (2 threads) physics steps/s: ×{ceiling:.2f}",
+        f"by hand, one after another: {sequence:.1f} s ({', '.join(f'{t:.1f}' for t in by_hand)})",
+        f"coevo study ({runs} CPUs): {studied:.1f} s, runs {', '.join(f'{t:.1f}' for t in tasks)} s inside their tasks;"
+        f" Ray's start {ray_start:.1f} s once",
+        f"speed-up ×{figures['speedup']:.2f} (×{figures['speedup_with_ray_start']:.2f} with Ray's start), beside raw "
+        f"mj_step's ×{ceiling:.2f}",
+        f"scheduling overhead: {overhead:.1f} s beyond the longest run = {100 * figures['overhead_fraction']:.1f} % of"
+        " a run's time (a fixed cost per run: its share falls as runs grow)",
+    ]
+    return figures, "\n".join(lines)

@@ -16,6 +16,7 @@ candidates) or cancelled (long units that resume from their own checkpoints: the
 from __future__ import annotations
 
 import dataclasses
+import re
 import time
 from collections import deque
 from collections.abc import Callable, Hashable, Sequence
@@ -62,8 +63,17 @@ class Dispatched:
     interrupted: bool = False
 
 
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
 def _first_line(err: BaseException) -> str:
-    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    """The error in one line: an exception raised in the work as its type and message, else Ray's own first line."""
+    cause = getattr(err, "cause", None)
+    if isinstance(cause, BaseException):
+        text = f"{type(cause).__name__}: {_ANSI.sub('', str(cause)).strip()}"
+        if type(cause).__name__ not in ("RayError", "RayTaskError"):
+            return text.splitlines()[0][:500]
+    lines = [line.strip() for line in _ANSI.sub("", str(err)).splitlines() if line.strip()]
     return (lines[0] if lines else type(err).__name__)[:500]
 
 

@@ -175,6 +175,12 @@ def load_study(name_or_path: str | Path) -> Study:
     """
     path = resolve_study(name_or_path)
     text = path.read_text()
+    if path.suffix == ".json":  # a resolved plan (a study root's, or the one `--submit` sends with the job)
+        try:
+            plan = json.loads(text)
+            return Study(plan["name"], int(plan["attempts"]), tuple(_plan_runs(plan, Location.of(path))), "")
+        except (ValueError, KeyError, TypeError) as err:
+            raise ConfigError(f"{path}: damaged study plan ({type(err).__name__}: {err})") from None
     try:
         tree = yaml.safe_load(text)
     except yaml.YAMLError as err:
@@ -512,12 +518,24 @@ def study_command(
     address: str | None,
     plan_only: bool = False,
     stream: TextIO | None = None,
+    with_estimate: bool = False,
 ) -> tuple[dict[str, Any], str]:
-    """``coevo study``: validate, then plan or run; returns the figures and their text."""
+    """``coevo study``: validate, then plan (with its cost estimate) or run; returns the figures and their text."""
     study = read_plan(resume) if resume else load_study(name)
     root = resume or out or f"results/study-{study.name}"
-    if plan_only:
-        return plan_summary(study, root)
+    if plan_only or with_estimate:
+        figures, text = plan_summary(study, root)
+        if with_estimate:
+            est = estimate(study, measured_rate(), os.cpu_count() or 1)
+            figures["estimate"] = est
+            text += (
+                f"\nestimate at {est['env_steps_per_s_per_cpu']:,.0f} env steps/s per CPU (measured now): "
+                f"{est['cpu_hours']:.1f} CPU-hours\n"
+                f"  this machine ({est['here_cpus']} CPUs): {est['here_hours']:.1f} h\n"
+                f"  cluster/aws.yaml at its largest ({est['aws_vcpus']} vCPUs, if one steps like a core here): "
+                f"{est['aws_hours']:.1f} h, about ${est['aws_usd']:.0f} on demand"
+            )
+        return figures, text
     result = run_study(study, root, resume=bool(resume), address=address, stream=stream)
     text = (
         f"study {result['study']}: {result['ok']} of {result['runs']} runs complete, {result['failed']} failed"
@@ -539,3 +557,47 @@ def plan_summary(study: Study, root: str) -> tuple[dict[str, Any], str]:
     lines += [f"{r['run_id']:<28}{r['group']:<10}{r['kind']:<7}{r['method']:<14}{r['terrain']:<8}{r['seed']:>5}"
               f"{r['budget']:>12,}{r['cpus']:>6}" for r in rows]  # fmt: skip
     return {"study": study.name, "root": root, "runs": rows, "env_steps": steps}, "\n".join(lines)
+
+
+# -- what a study costs ------------------------------------------------------------------------------------------
+#: ``coevo train``'s env steps per CPU second (one sim thread, the default networks) over raw ``mj_step``'s physics
+#: steps per CPU second divided by ``task.frame_skip`` (an env step is that many physics steps): the learning update,
+#: inference, resets and the reward are the difference. Measured here in one sitting (README, Studies): an sde run,
+#: 1,108,992 env steps in 981.8 CPU s (1,130/s), and raw mj_step at 17,178 physics steps per CPU s (1,718 env steps).
+#: Per CPU second, so a shared machine measures it as a quiet one does.
+TRAIN_SHARE = 0.66
+
+#: The AWS cluster of ``cluster/aws.yaml`` at its largest: head c6i.2xlarge (CPU 0) and 4 workers c6i.8xlarge (32
+#: vCPUs each), at us-east-1 on-demand list prices (USD per hour).
+AWS = {"workers": 4, "worker_vcpus": 32, "worker_usd_h": 1.36, "head_usd_h": 0.34}
+
+
+def estimate(study: Study, steps_per_s: float, cpus: int) -> dict[str, float]:
+    """Hours and CPU-hours of a study at ``steps_per_s`` env steps per second per CPU, here and on ``AWS``.
+
+    A run of c CPUs is taken to go as fast as one of one (one sim thread per CPU is how the shipped studies run);
+    wall time is the CPU-hours spread over the CPUs, or the longest run if that is longer. A sweep by generations
+    (no env-step budget) counts nothing: give it a budget to have it counted.
+    """
+    hours = [r.budget / steps_per_s / 3600 for r in study.runs]
+    cpu_hours = sum(h * max(r.cost, 1) for h, r in zip(hours, study.runs, strict=True))
+    longest = max(hours, default=0.0)
+    vcpus = AWS["workers"] * AWS["worker_vcpus"]
+    aws_h = max(cpu_hours / vcpus, longest)
+    return {
+        "env_steps_per_s_per_cpu": steps_per_s,
+        "cpu_hours": cpu_hours,
+        "here_cpus": cpus,
+        "here_hours": max(cpu_hours / cpus, longest),
+        "aws_vcpus": vcpus,
+        "aws_hours": aws_h,
+        "aws_usd": aws_h * (AWS["workers"] * AWS["worker_usd_h"] + AWS["head_usd_h"]),
+    }
+
+
+def measured_rate(terrain: str = "walk", seconds: float = 1.0) -> float:
+    """Training env steps per second per CPU here, from one second of raw ``mj_step`` (see TRAIN_SHARE)."""
+    from coevo.sim.bench import bench_raw
+    from coevo.sim.task import TaskConfig
+
+    return bench_raw(terrain, seconds, 1).cpu / TaskConfig().frame_skip * TRAIN_SHARE

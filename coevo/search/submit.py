@@ -1,4 +1,4 @@
-"""Submitting a sweep to a running Ray cluster as a Ray job: ``coevo sweep --submit``, ``make sweep`` with an address.
+"""Submitting a sweep or a study to a running Ray cluster as a Ray job: ``--submit``, ``make sweep``/``make paper``.
 
 The client checks everything it can before the cluster spends anything: the config, the output root (absolute or a
 URI: a relative path would land in the job's unpacked working directory and be lost), the basis. The job's working
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import json
 import os
 import shlex
 import shutil
@@ -85,6 +86,46 @@ def submit(
         assert cfg is not None
         args = [*job_files(cfg, workdir), "--out", check_output_root(out)]
         name = method_name(cfg)
+    return run_job(api, workdir, ["sweep", *args], f"coevo-sweep-{name}", out or resume, stream)
+
+
+def submit_study(study: Any, out: str | None, address: str | None = None, resume: str | None = None,
+                 stream: TextIO | None = None) -> int:  # fmt: skip
+    """Submit ``coevo study`` as a Ray job and follow its logs (exit status as :func:`submit`).
+
+    The job's working directory holds the study's resolved plan (every run's validated config) with the spectral
+    bases it needs, so the driver on the head runs exactly what was checked here and needs no file of this machine.
+    """
+    from coevo.rl.checkpoint import file_sha256
+    from coevo.rl.train import ensure_basis
+
+    api = dashboard_address(address)
+    workdir = Path(tempfile.mkdtemp(prefix="coevo-job-"))
+    if resume is not None:
+        args = ["--resume", check_output_root(resume, "--resume")]
+        name = "resume"
+    else:
+        root = check_output_root(out)
+        plan = study.to_plan()
+        (workdir / "bases").mkdir()
+        for run in plan["runs"]:
+            design = run["config"]["design"]
+            if design["space"] != "spectral":
+                continue
+            ensure_basis(next(r.cfg for r in study.runs if r.run_id == run["run_id"]), stream)
+            local = f"bases/{file_sha256(design['basis'])[:16]}.npz"
+            shutil.copyfile(design["basis"], workdir / local)
+            design["basis"] = local  # the job's working directory is the driver's current one
+        (workdir / "plan.json").write_text(json.dumps(plan, indent=1) + "\n")
+        if study.source:
+            (workdir / "study.yaml").write_text(study.source)
+        args = ["plan.json", "--out", root]
+        name = study.name
+    return run_job(api, workdir, ["study", *args], f"coevo-study-{name}", out or resume, stream)
+
+
+def run_job(api: str, workdir: Path, args: list[str], prefix: str, where: str | None, stream: TextIO | None) -> int:
+    """Submit ``coevo ARGS`` with ``workdir`` as the job's working directory, follow its logs, return its status."""
     os.environ.setdefault("RAY_AUTH_MODE", "token")  # read when Ray is imported: send the token
     from ray.job_submission import JobStatus, JobSubmissionClient
 
@@ -92,8 +133,8 @@ def submit(
         client = JobSubmissionClient(api)
     except Exception as err:  # ConnectionError, AuthenticationError, RuntimeError… all mean: no cluster for us
         raise InputError(f"--submit {api}: {type(err).__name__}: {str(err).splitlines()[0]}") from None
-    job_id = f"coevo-sweep-{name}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
-    entrypoint = shlex.join(["coevo", "sweep", *args])
+    job_id = f"{prefix}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
+    entrypoint = shlex.join(["coevo", *args])
     client.submit_job(entrypoint=entrypoint, submission_id=job_id, runtime_env={"working_dir": str(workdir)})
     shutil.rmtree(workdir, ignore_errors=True)
 
@@ -107,7 +148,7 @@ def submit(
         asyncio.run(_follow(client, job_id, say))
     except KeyboardInterrupt:
         say(
-            f"\nstopped following {job_id}; the sweep keeps running on the cluster.\n"
+            f"\nstopped following {job_id}; the {args[0]} keeps running on the cluster.\n"
             f"  follow it: ray job logs --follow {job_id} --address {api}\n"
             f"  stop it:   ray job stop {job_id} --address {api}\n"
         )
@@ -117,7 +158,7 @@ def submit(
         info = client.get_job_info(job_id)
         say(f"{job_id} {status.value}: {info.message or ''}\n")
         return 1
-    say(f"{job_id} succeeded; results in {out or resume}\n")
+    say(f"{job_id} succeeded; results in {where}\n")
     return 0
 
 
