@@ -192,3 +192,23 @@ def test_a_sweep_submitted_to_a_two_node_cluster_runs_on_both_nodes(job_config, 
     finally:
         coevo_cluster.stop()
         c.shutdown()
+
+
+def test_a_study_submitted_to_the_cluster_runs_its_plan_there(head, job_config, tmp_path):
+    # The job's working directory holds the resolved plan and the basis it needs, nothing of this machine's paths.
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump({"name": "submitted", "base": str(job_config),
+                                     "set": {"train.iterations": 3, "train.checkpoint_every": 2},
+                                     "grid": {"design": ["sde", "fixed"]}}))  # fmt: skip
+    out = tmp_path / "root"
+    env = _env(head["home"]) | {"RAY_ADDRESS": head["api"]}
+    cmd = [str(BIN / "coevo"), "study", str(study), "--submit", "--out", str(out)]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "[study submitted] done 2" in done.stderr and "succeeded" in done.stderr
+    runs = load_table(out, "runs")
+    assert sorted(runs.run_id) == ["fixed", "sde"] and (runs.status == "ok").all()
+    assert (out / "sde" / "basis.npz").is_file() and (out / "study-plan.json").is_file()
+    relative = ["coevo", "study", str(study), "--submit", "--out", "results/x"]
+    refused = subprocess.run([str(BIN / relative[0]), *relative[1:]], env=env, capture_output=True, text=True)
+    assert refused.returncode == 2 and "absolute path on the cluster or a URI" in refused.stderr

@@ -2,11 +2,13 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import psutil
 import pytest
@@ -97,7 +99,7 @@ def test_bad_study_files_get_one_line_errors(study, message, tmp_path, capsys):
     assert main(["study", str(path), "--plan"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
-    assert __import__("re").search(message, err), err
+    assert re.search(message, err), err
 
 
 def test_study_arguments_are_checked(tiny_study, tmp_path, capsys):
@@ -209,3 +211,13 @@ def test_bench_study_json(small_basis_file, capsys):
     assert figures["runs"] == 2 and len(figures["by_hand_s"]) == 2 and len(figures["task_s"]) == 2
     assert figures["study_s"] > max(figures["task_s"]) > 0 and figures["speedup"] > 0
     assert figures["raw_scaling"] > 0 and figures["overhead_fraction"] > 0
+
+
+def test_make_paper_without_a_cluster_refuses_with_this_machines_estimate():
+    env = {k: v for k, v in os.environ.items() if k not in ("RAY_ADDRESS", "LOCAL")}
+    root = Path(__file__).resolve().parents[1]
+    run = subprocess.run(["make", "-s", "--no-print-directory", "paper"], cwd=root, env=env, capture_output=True,
+                         text=True, timeout=600)  # fmt: skip
+    said = run.stdout + run.stderr
+    assert run.returncode != 0 and "LOCAL=1" in said, said
+    assert "CPU-hours" in said and "this machine (" in said and "about $" in said
