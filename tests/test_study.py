@@ -91,6 +91,7 @@ def test_the_shipped_studies_are_valid():
         ({"grid": {"terrain": ["walk"]}, "kind": "evolve"}, "kind must be one of train, sweep"),
         ({"grid": {"terrain": ["walk"]}, "budget": -3}, "budget must be a positive"),
         ({"grid": {"terrain": ["walk"]}, "seeds": 3}, "unknown key 'seeds'"),
+        ({"grid": {"terrain": ["walk"]}, "parallel": 0}, "parallel must be an integer >= 1"),
     ],
 )
 def test_bad_study_files_get_one_line_errors(study, message, tmp_path, capsys):

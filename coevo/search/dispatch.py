@@ -101,9 +101,10 @@ def dispatch(
 
     ``slots``: the actors work runs on, one unit each at a time (``submit`` gets the slot; ``ping(slot)`` returns a
     future that answers once a restarted actor is back). Without slots, units run as tasks while the summed
-    ``cost(key)`` of those in flight fits ``capacity()`` (read again whenever one finishes, so a growing cluster
-    takes more); one unit always runs even if its cost exceeds the capacity. ``on_event`` hears every change;
-    ``label`` names a slot in errors. Cancelling on Ctrl-C is for tasks (Ray cannot force-cancel an actor's call).
+    ``cost(key)`` of those in flight fits ``capacity()`` (read again whenever one finishes and every 10 s, so a
+    growing cluster takes more); one unit always runs even if its cost exceeds the capacity. ``on_event`` hears
+    every change; ``label`` names a slot in errors. Cancelling on Ctrl-C is for tasks (Ray cannot force-cancel
+    an actor's call).
     """
     import ray
     from ray.exceptions import RayActorError, RayError
@@ -146,7 +147,10 @@ def dispatch(
     try:
         fill()
         while futures:
-            ready, _ = ray.wait(list(futures), num_returns=1)
+            ready, _ = ray.wait(list(futures), num_returns=1, timeout=None if capacity is None else 10.0)
+            if not ready:  # the capacity may have grown (nodes joined): read it again
+                fill()
+                continue
             key, slot = futures.pop(ready[0])
             if key is None:  # a restarted actor answers its ping: it takes work again
                 try:

@@ -41,7 +41,7 @@ from coevo.results.store import load as load_table
 PLAN = "study-plan.json"
 PLAN_FORMAT = 1
 KINDS = ("train", "sweep")
-_STUDY_KEYS = {"name", "description", "base", "set", "kind", "budget", "attempts", "grid", "grids", "runs"}
+_STUDY_KEYS = {"name", "description", "base", "set", "kind", "budget", "attempts", "parallel", "grid", "grids", "runs"}
 _GRID_KEYS = {"name", "axes", "kind", "budget", "set"}
 _ROW_KEYS = {"name", "design", "kind", "budget", "set"}
 
@@ -100,10 +100,11 @@ class Study:
     attempts: int
     runs: tuple[StudyRun, ...]
     source: str  # the study file's text, kept in the root beside the plan
+    parallel: int | None = None  # CPUs' worth of runs in flight at most (None: the cluster's CPUs now)
 
     def to_plan(self) -> dict[str, Any]:
         """The study as stored in its root (``study-plan.json``)."""
-        return {"format": PLAN_FORMAT, "name": self.name, "attempts": self.attempts,
+        return {"format": PLAN_FORMAT, "name": self.name, "attempts": self.attempts, "parallel": self.parallel,
                 "runs": [r.to_plan() for r in self.runs]}  # fmt: skip
 
 
@@ -178,7 +179,8 @@ def load_study(name_or_path: str | Path) -> Study:
     if path.suffix == ".json":  # a resolved plan (a study root's, or the one `--submit` sends with the job)
         try:
             plan = json.loads(text)
-            return Study(plan["name"], int(plan["attempts"]), tuple(_plan_runs(plan, Location.of(path))), "")
+            runs = tuple(_plan_runs(plan, Location.of(path)))
+            return Study(plan["name"], int(plan["attempts"]), runs, "", plan.get("parallel"))
         except (ValueError, KeyError, TypeError) as err:
             raise ConfigError(f"{path}: damaged study plan ({type(err).__name__}: {err})") from None
     try:
@@ -200,6 +202,9 @@ def load_study(name_or_path: str | Path) -> Study:
     attempts = tree.get("attempts", 2)
     if not isinstance(attempts, int) or isinstance(attempts, bool) or attempts < 1:
         raise ConfigError(f"{where}: attempts must be an integer >= 1, got {attempts!r}")
+    parallel = tree.get("parallel")
+    if parallel is not None and (not isinstance(parallel, int) or isinstance(parallel, bool) or parallel < 1):
+        raise ConfigError(f"{where}: parallel must be an integer >= 1 (CPUs of runs in flight), got {parallel!r}")
     if "grid" in tree and "grids" in tree:
         raise ConfigError(f"{where}: give 'grid' (one) or 'grids' (a list), not both")
     grids = [{"name": "grid", "axes": tree["grid"]}] if "grid" in tree else tree.get("grids") or []
@@ -264,7 +269,7 @@ def load_study(name_or_path: str | Path) -> Study:
         except ConfigError as err:
             raise ConfigError(f"{cwhere}: {err}") from None
         runs.append(StudyRun(run_id, group, cell, kind, cfg))
-    return Study(name, attempts, tuple(runs), text)
+    return Study(name, attempts, tuple(runs), text, parallel)
 
 
 # -- the root: plan and runs table ------------------------------------------------------------------------------
@@ -287,7 +292,7 @@ def read_plan(root: str | Path | Location) -> Study:
     except (ValueError, KeyError, TypeError) as err:
         raise InputError(f"{path}: damaged study plan ({type(err).__name__}: {err})") from None
     source = (root / "study.yaml").read_text() if (root / "study.yaml").is_file() else ""
-    return Study(plan["name"], int(plan["attempts"]), tuple(runs), source)
+    return Study(plan["name"], int(plan["attempts"]), tuple(runs), source, plan.get("parallel"))
 
 
 def _merge_plan(study: Study, root: Location) -> Study:
@@ -485,7 +490,7 @@ def run_study(
                 return task.options(num_cpus=run.cpus).remote(run.kind, to_dict(run.cfg), str(root / run_id))
 
             def capacity() -> int:
-                return int(ray.cluster_resources().get("CPU", 1))
+                return study.parallel or int(ray.cluster_resources().get("CPU", 1))
 
             got = dispatch([r.run_id for r in todo], submit, study.attempts, capacity=capacity,
                            cost=lambda k: by_id[k].cost, on_event=say, on_interrupt="cancel")  # fmt: skip
