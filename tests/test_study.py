@@ -222,3 +222,25 @@ def test_make_paper_without_a_cluster_refuses_with_this_machines_estimate():
     said = run.stdout + run.stderr
     assert run.returncode != 0 and "LOCAL=1" in said, said
     assert "CPU-hours" in said and "this machine (" in said and "about $" in said
+
+
+def test_ctrl_c_leaves_finished_runs_complete_and_the_rest_pending(tiny_study, tmp_path):
+    root = tmp_path / "root"
+    args = [sys.executable, "-m", "coevo.cli", "study", str(tiny_study), "--local", "--out", str(root)]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
+                            start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.time() + 300
+        while not ((root / "runs").exists() and (load_table(root, "runs").status == "ok").any()):
+            assert proc.poll() is None and time.time() < deadline, proc.communicate()
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGINT)  # Ctrl-C with runs in flight
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "interrupted: --resume ROOT continues" in out
+    runs = load_table(root, "runs")
+    assert set(runs.status) <= {"ok", "pending"} and (runs.status == "ok").sum() >= 1
+    _every_iteration_once(root, runs.run_id[runs.status == "ok"])
