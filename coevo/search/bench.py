@@ -89,8 +89,8 @@ def run_study_bench(cfg: ExperimentConfig, runs: int = 2, iterations: int = 40, 
     """``coevo bench study``: the same small training runs by hand one after another, then through ``coevo study``.
 
     In one sitting: raw ``mj_step`` on 1 and 2 threads (the machine's 1 → 2 ceiling); ``runs`` training runs of
-    ``iterations`` each (one sim thread, seeds 0, 1, …) by :func:`coevo.rl.train.train` in sequence; the same runs
-    as a study on a local Ray of as many CPUs as runs. Reported: the study's speed-up over the sequence, beside the
+    ``iterations`` each (one sim thread, seeds 0, 1, …) as a study on a local Ray of as many CPUs as runs; the same
+    runs by :func:`coevo.rl.train.train` in sequence. Reported: the study's speed-up over the sequence, beside the
     ceiling; the scheduling overhead, i.e. the study's wall time beyond its longest run (task start, imports,
     the driver's books) as a share of the mean run time; and Ray's start, paid once per study.
     """
@@ -119,14 +119,8 @@ def run_study_bench(cfg: ExperimentConfig, runs: int = 2, iterations: int = 40, 
     ]
     raw = {t: bench_raw(cfg.terrain, seconds, t).wall for t in (1, 2)}
     with tempfile.TemporaryDirectory(prefix="coevo-bench-study-") as tmp:
-        start = time.perf_counter()
-        by_hand = []
-        for i, c in enumerate(cfgs):
-            t0 = time.perf_counter()
-            train(c, Path(tmp) / "by-hand" / f"run{i}")
-            by_hand.append(time.perf_counter() - t0)
-            print(f"bench study: run {i + 1}/{runs} by hand: {by_hand[-1]:.1f} s", file=sys.stderr)
-        sequence = time.perf_counter() - start
+        # The study first: Ray's processes are forked from this one, which a few in-process training runs later
+        # maps so much memory that the fork can fail with ENOMEM on a machine without swap.
         t0 = time.perf_counter()
         cluster.start(None, num_cpus=runs)
         ray_start = time.perf_counter() - t0
@@ -139,6 +133,15 @@ def run_study_bench(cfg: ExperimentConfig, runs: int = 2, iterations: int = 40, 
         finally:
             cluster.stop()
         tasks = load_table(Path(tmp) / "study", "runs")["wall_s"].tolist()
+        print(f"bench study: {runs} runs as a study: {studied:.1f} s", file=sys.stderr)
+        start = time.perf_counter()
+        by_hand = []
+        for i, c in enumerate(cfgs):
+            t0 = time.perf_counter()
+            train(c, Path(tmp) / "by-hand" / f"run{i}")
+            by_hand.append(time.perf_counter() - t0)
+            print(f"bench study: run {i + 1}/{runs} by hand: {by_hand[-1]:.1f} s", file=sys.stderr)
+        sequence = time.perf_counter() - start
     ceiling = raw[2] / raw[1]
     overhead = studied - max(tasks)
     machine = f"{platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.system()}"
