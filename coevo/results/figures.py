@@ -276,10 +276,11 @@ def radar_grid(designs: dict[str, dict[str, dict[str, float]]], path: str | Path
         ax.set_xticks(angles)
         ax.set_xticklabels(names if len(names) <= 40 else [], fontsize=4)
         ax.set_title(label, fontsize=9, pad=14)
-        ax.legend(fontsize=6, loc="lower left", bbox_to_anchor=(-0.15, -0.12))
     for ax in list(axes.flat)[len(designs) :]:
         ax.axis("off")
     fig.suptitle("Triads per muscle group (multipliers; dotted: unmodified)", fontsize=10)
+    fig.tight_layout()
+    fig.legend(*axes.flat[0].get_legend_handles_labels(), loc="upper left", fontsize=8, ncol=3)  # one for all
     return _save(fig, path)
 
 
