@@ -9,8 +9,9 @@ node lost, an exception in the work) is retried until ``attempts`` tries, then r
 the other work goes on. A slot whose actor died is used again once it answers a ``ping`` (Ray restarts it). An actor
 whose constructor raises would be restarted forever, so that stops everything with its error
 (:class:`WorkerStartError`). On Ctrl-C the work in flight is either collected (short units: the sweep records its
-candidates) or cancelled (long units that resume from their own checkpoints: the study's runs); either way
-:func:`dispatch` returns what it has, marked ``interrupted``.
+candidates) or abandoned (long units that resume from their own checkpoints: the study's runs; Ray stops a
+driver's tasks when the driver disconnects, and cancelling them here raced with their completion inside Ray
+2.60, which then aborted the driver); either way :func:`dispatch` returns what it has, marked ``interrupted``.
 """
 
 from __future__ import annotations
@@ -94,7 +95,7 @@ def dispatch(
     capacity: Callable[[], int] | None = None,
     cost: Callable[[Hashable], int] | None = None,
     on_event: Callable[[Event], None] | None = None,
-    on_interrupt: Literal["collect", "cancel"] = "collect",
+    on_interrupt: Literal["collect", "abandon"] = "collect",
     label: str = "worker",
 ) -> Dispatched:
     """Run every key to an outcome (see the module docstring); keys start in the order given.
@@ -103,8 +104,7 @@ def dispatch(
     future that answers once a restarted actor is back). Without slots, units run as tasks while the summed
     ``cost(key)`` of those in flight fits ``capacity()`` (read again whenever one finishes and every 10 s, so a
     growing cluster takes more); one unit always runs even if its cost exceeds the capacity. ``on_event`` hears
-    every change; ``label`` names a slot in errors. Cancelling on Ctrl-C is for tasks (Ray cannot force-cancel
-    an actor's call).
+    every change; ``label`` names a slot in errors.
     """
     import ray
     from ray.exceptions import RayActorError, RayError
@@ -184,10 +184,7 @@ def dispatch(
             fill()
     except KeyboardInterrupt:
         for f, (key, _) in futures.items():
-            if key is None:
-                continue
-            if on_interrupt == "cancel":
-                ray.cancel(f, force=True)
+            if key is None or on_interrupt == "abandon":
                 continue
             try:
                 finish(key, Outcome(result=ray.get(f)))

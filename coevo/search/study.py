@@ -493,7 +493,7 @@ def run_study(
                 return study.parallel or int(ray.cluster_resources().get("CPU", 1))
 
             got = dispatch([r.run_id for r in todo], submit, study.attempts, capacity=capacity,
-                           cost=lambda k: by_id[k].cost, on_event=say, on_interrupt="cancel")  # fmt: skip
+                           cost=lambda k: by_id[k].cost, on_event=say, on_interrupt="abandon")  # fmt: skip
             interrupted = got.interrupted
             if interrupted:
                 for run_id in [r.run_id for r in todo if r.run_id not in got.outcomes]:
