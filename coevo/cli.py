@@ -551,7 +551,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     p = add("study", cmd_study, "a grid of training runs and sweeps (a study file) as Ray tasks, resumable")
-    p.add_argument("study", nargs="?", help="a study file, or a shipped study's name (coevo/studies/: paper, debug)")
+    p.add_argument("study", nargs="?", help="a study file, or a shipped study (coevo/studies/: paper, debug, small)")
     p.add_argument("--out", help="the study's results root, a path or a URI (default: results/study-<name>)")
     p.add_argument("--resume", metavar="ROOT", help="finish the study stored in ROOT (skips complete runs)")
     p.add_argument("--local", action="store_true", help="start Ray on this machine (loopback), ignoring RAY_ADDRESS")
