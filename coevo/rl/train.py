@@ -105,6 +105,13 @@ def with_run_basis(cfg: ExperimentConfig, run_dir: Location) -> ExperimentConfig
     return dataclasses.replace(cfg, design=dataclasses.replace(cfg.design, basis=str(local)))
 
 
+def keep_basis(cfg: ExperimentConfig, run_dir: Location) -> None:
+    """Copy a spectral config's basis into the run folder (``basis.npz``) unless it holds one: the run carries it."""
+    copy = run_dir / BASIS
+    if cfg.design.space == "spectral" and not copy.is_file():
+        copy.write_bytes(Location.of(cfg.design.basis).read_bytes())
+
+
 def design_space(cfg: ExperimentConfig) -> DesignSpace:
     """The config's design space for MyoLeg (loads and checks the basis: errors come before any work)."""
     model = load_model()
@@ -205,7 +212,8 @@ def resume_config(run_dir: str | Path, overrides: Iterable[str] = ()) -> Experim
         raise ConfigError(f"--resume {run_dir}: no config.yaml there (not a coevo run folder)")
     stored = load_config(ExperimentConfig, path, migrate=upgrade_stored)
     cfg = load_config(ExperimentConfig, path, overrides, migrate=upgrade_stored)
-    changed = [k for k, v in flatten(to_dict(cfg)).items() if flatten(to_dict(stored))[k] != v]
+    before = flatten(to_dict(stored))
+    changed = [k for k, v in flatten(to_dict(cfg)).items() if before[k] != v]
     frozen = [k for k in changed if k not in RESUMABLE_KEYS]
     if frozen:
         raise ConfigError(
@@ -373,8 +381,7 @@ def _train(
         raise ConfigError(f"{where} already holds a run; continue it with --resume {where} or choose another --out")
     run_dir.mkdir(parents=True, exist_ok=True)
     write_config(stored_cfg, run_dir / "config.yaml")
-    if cfg.design.space == "spectral" and not (run_dir / BASIS).is_file():
-        (run_dir / BASIS).write_bytes(Path(cfg.design.basis).read_bytes())  # the run carries its basis
+    keep_basis(cfg, Location.of(run_dir))
 
     torch.manual_seed(cfg.train.seed)
     torch.set_num_threads(1)  # rollout inference on one thread; the update sets learn_threads

@@ -41,10 +41,10 @@ from coevo.rl import checkpoint
 from coevo.rl.evaluate import build_models
 from coevo.rl.shipped import fitting_controller
 from coevo.rl.train import (
-    BASIS,
     code_version,
     config_hash,
     design_space,
+    keep_basis,
     run_meta,
     stamped_run_dir,
     train,
@@ -257,8 +257,7 @@ def sweep(
         raise InputError(f"--resume {run_dir}: not a sweep folder (no {STATE}, no config.yaml)")
     run_dir.mkdir()
     write_config(stored_cfg, run_dir / "config.yaml")
-    if cfg.design.space == "spectral" and not (run_dir / BASIS).is_file():
-        (run_dir / BASIS).write_bytes(Location.of(cfg.design.basis).read_bytes())
+    keep_basis(cfg, run_dir)
     cfg, weights, controller_from = _controller(cfg, run_dir, stream)
     meta = run_meta(cfg, space)
     if state is None:

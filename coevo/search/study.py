@@ -35,8 +35,8 @@ from coevo.config import ConfigError, from_dict, to_dict
 from coevo.errors import InputError
 from coevo.experiment import ExperimentConfig, changes, load, method_name, resolve_config
 from coevo.location import Location, is_uri
-from coevo.results.store import StoreError, write_part
 from coevo.results.store import load as load_table
+from coevo.results.store import write_part
 
 PLAN = "study-plan.json"
 PLAN_FORMAT = 1
@@ -343,12 +343,8 @@ def runs_table(root: str | Path | Location) -> Any:
     """The study's ``runs`` table (a DataFrame, one row per run), empty when none was written yet."""
     import pandas as pd
 
-    try:
-        return load_table(root, "runs")
-    except StoreError as err:
-        if "no 'runs' table" in str(err) or "no such folder" in str(err):
-            return pd.DataFrame()
-        raise
+    root = Location.of(root)
+    return load_table(root, "runs") if root.files("runs/*.parquet") else pd.DataFrame()
 
 
 # -- one run, on a Ray worker -----------------------------------------------------------------------------------
@@ -389,17 +385,11 @@ def _node() -> str:
 # -- the driver --------------------------------------------------------------------------------------------------
 def _place_bases(study: Study, root: Location, stream: TextIO | None) -> None:
     """Give every spectral run's folder its basis (built here where missing), so any node can run it."""
-    from coevo.rl.train import BASIS, ensure_basis
+    from coevo.rl.train import ensure_basis, keep_basis
 
-    done: dict[str, bytes] = {}
     for run in study.runs:
-        cfg = run.cfg
-        if cfg.design.space != "spectral" or (root / run.run_id / BASIS).is_file():
-            continue
-        if cfg.design.basis not in done:
-            ensure_basis(cfg, stream)
-            done[cfg.design.basis] = Location.of(cfg.design.basis).read_bytes()
-        (root / run.run_id / BASIS).write_bytes(done[cfg.design.basis])
+        ensure_basis(run.cfg, stream)  # a no-op for other spaces and for a basis that exists
+        keep_basis(run.cfg, root / run.run_id)
 
 
 def _clock(seconds: float) -> str:
