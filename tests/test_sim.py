@@ -297,3 +297,17 @@ def test_envs_sharing_a_thread_model_keep_their_own_body_and_ground():
         ob, rb, _, _ = batch.step(act)
         ol, rl, _, _ = lone.step(act[2:])
         assert torch.equal(ob["policy"][2], ol["policy"][0]) and rb[2] == rl[0]
+
+
+def test_a_process_holding_a_large_batch_can_still_fork():
+    # MyoLeg's <size> made MuJoCo reserve 1.3 GB per MjData: 64 envs reserved 85 GB, and Ray's ray.init (a fork
+    # with a preexec_fn, so no vfork) failed with ENOMEM once a test process had trained in-process.
+    from coevo.sim.myoleg import ARENA_BYTES
+
+    env = MyoLegVecEnv("walk", SimConfig(num_envs=64, threads=1))
+    env.step(torch.rand(64, env.num_actions))
+    assert all(d.narena == ARENA_BYTES for d in env.batch.datas)
+    assert max(d.maxuse_arena for d in env.batch.datas) < ARENA_BYTES / 50  # the headroom the bound relies on
+    out = subprocess.run([sys.executable, "-c", "print('forked')"], preexec_fn=lambda: None, capture_output=True)
+    assert out.stdout.strip() == b"forked"
+    env.close()

@@ -23,6 +23,12 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 MODEL_FILE = "myolegs_with_torso.xml"
 
+# MyoLeg's <size njmax=5000 nconmax=2000> makes MuJoCo reserve a 1.3 GB arena per MjData, while a falling body on
+# any terrain uses < 1 MB of it. Sixteen envs then reserve 21 GB of address space, and a process holding a few such
+# batches cannot fork (Linux's heuristic overcommit refuses: Ray's `ray.init` failed so after in-process training).
+# 64 MB keeps > 60x headroom; the physics is unchanged (only `narena` differs from MyoSuite's compiled model).
+ARENA_BYTES = 64 << 20
+
 
 def scratch_dir() -> Path:
     """Coevo's own scratch folder (MyoSuite's patched XML copies land here)."""
@@ -54,7 +60,9 @@ def model_path() -> Path:
 
 @functools.cache
 def _compiled() -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_path(str(model_path()))
+    spec = mujoco.MjSpec.from_file(str(model_path()))
+    spec.memory = ARENA_BYTES
+    return spec.compile()
 
 
 def load_model() -> mujoco.MjModel:
