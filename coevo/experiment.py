@@ -84,8 +84,11 @@ class SymmetryConfig:
 class DesignPolicyConfig:
     """The design policy π_θ(z | s0): a Gaussian over the latent, one decision per episode (see README)."""
 
+    distribution: Literal["clipped", "tanh"] = option(
+        "clipped", "how a Gaussian sample reaches the latent box: tanh-squashed onto it, or clipped at its walls"
+    )
     hidden: tuple[int, ...] = option((64, 64), "hidden layer sizes of the mean MLP", ge=1)
-    init_std: float = option(0.3, "initial std of every latent coordinate", gt=0)
+    init_std: float = option(0.3, "initial std of every latent coordinate (of u, before the tanh)", gt=0)
     min_std: float = option(0.02, "floor of the std (keeps exploring)", gt=0)
     learning_rate: float = option(3e-4, "Adam learning rate", gt=0)
     epochs: int = option(4, "gradient steps per iteration over the episode buffer", ge=1)
@@ -152,11 +155,27 @@ class SweepConfig:
         300, "without a controller: coevo train iterations of this config first (0: random weights)", ge=0
     )
     finetune_iterations: int = option(5, "PPO iterations each candidate fine-tunes the shared controller", ge=0)
-    finetune_lr: float = option(3e-4, "fixed learning rate of the fine-tuning (candidates stay comparable)", gt=0)
-    eval_episodes: int = option(4, "deterministic evaluation episodes per candidate (seeds fixed per generation)", ge=1)
-    update: Literal["frozen", "best", "mean", "weighted"] = option(
-        "best", "how the shared controller follows the fine-tuned ones after each generation"
+    finetune_lr: float = option(3e-4, "learning rate of the fine-tuning (the same for every candidate)", gt=0)
+    finetune_optimizer: Literal["fresh", "carried"] = option(
+        "fresh", "Adam's moments: fresh per candidate, or carried with the shared controller's weights"
     )
+    finetune_warmup: int = option(0, "iterations over which the learning rate rises linearly to finetune_lr", ge=0)
+    finetune_critic_iterations: int = option(
+        0, "critic-only PPO iterations before the fine-tuning (the actor frozen; extra env steps)", ge=0
+    )
+    finetune_noise_std: float | None = option(
+        None, "fixed exploration std during fine-tuning (gaussian distribution; null: the controller's own)", gt=0
+    )
+    finetune_kl: float | None = option(
+        None, "KL-bounded step: rsl-rl's adaptive schedule with this desired KL (null: a fixed rate)", gt=0
+    )
+    eval_episodes: int = option(4, "deterministic evaluation episodes per candidate (seeds fixed per generation)", ge=1)
+    update: Literal["frozen", "best", "mean", "weighted", "checked"] = option(
+        "best",
+        "how the shared controller follows the fine-tuned ones after each generation (checked: the best candidate's "
+        "weights only if they beat the incumbent over the generation's check_bodies best bodies)",
+    )
+    check_bodies: int = option(3, "update checked: the generation's best bodies both controllers are compared on", ge=1)
     workers: int = option(2, "Ray actors living for the whole sweep", ge=1)
     worker_cpus: int = option(1, "CPUs each worker takes (its sim threads and torch threads)", ge=1)
     worker_envs: int = option(16, "envs of each worker's VecEnv during fine-tuning", ge=1)
@@ -243,8 +262,8 @@ def upgrade_stored(tree: dict[str, Any]) -> dict[str, Any]:
     """A config as an earlier coevo stored it (a checkpoint's, a run's ``config.yaml``), in today's keys and types.
 
     Only meanings that moved are carried over, so an old run still loads: ``train.learn_threads: null`` meant
-    "as many as ``sim.threads``" before it became an integer, and a network stored without ``distribution`` was
-    the Gaussian (whatever the default is now).
+    "as many as ``sim.threads``" before it became an integer, a network stored without ``distribution`` was the
+    Gaussian and a design policy without one the clipped Gaussian (whatever the defaults are now).
     """
     train, sim = tree.get("train") or {}, tree.get("sim") or {}
     if "learn_threads" in train and train["learn_threads"] is None:
@@ -252,6 +271,9 @@ def upgrade_stored(tree: dict[str, Any]) -> dict[str, Any]:
     network = train.get("network")
     if isinstance(network, dict) and "distribution" not in network:
         train = {**train, "network": {**network, "distribution": "gaussian"}}  # before the levers: always Gaussian
+    policy = train.get("design_policy")
+    if isinstance(policy, dict) and "distribution" not in policy:
+        train = {**train, "design_policy": {**policy, "distribution": "clipped"}}  # before it was chosen: clipped
     return {**tree, "train": train} if train else tree
 
 

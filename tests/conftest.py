@@ -1,8 +1,14 @@
 """Shared fixtures: the real MyoLeg model and a small real basis. MyoSuite writes only into a temp dir of ours."""
 
 import os
+import signal
 import tempfile
 from pathlib import Path
+
+# A suite started in the background (`cmd &`, nohup) inherits SIGINT ignored, and so would the processes the Ctrl-C
+# tests start: they would never see their Ctrl-C. A handled signal is reset to the default in a child at exec.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 _SCRATCH = Path(tempfile.mkdtemp(prefix="coevo-tests-"))
 os.environ["COEVO_SCRATCH"] = str(_SCRATCH / "scratch")

@@ -44,6 +44,7 @@ def _gen_row(g: int, best: float) -> dict:
     return {"experiment": "e", "run_id": "r", "method": "sde", "terrain": "walk", "seed": 0, "generation": g,
             "best_fitness": best, "mean_fitness": 1.0, "median_fitness": 1.0, "sigma": 0.3, "mean_z": [0.0, 1.0],
             "evaluations": 4, "failures": 0, "env_steps": 100 * (g + 1), "wall_s": 1.0, "update_rule": "best",
+            "finetune_gain": 0.0, "accepted": None, "check_incumbent": None, "check_candidate": None,
             "code_version": "x", "config_hash": "h"}  # fmt: skip
 
 

@@ -237,3 +237,55 @@ def test_a_worker_that_cannot_start_stops_the_sweep_with_its_error(small_basis_f
         assert ray.is_initialized()  # a Ray the sweep did not start is left as it was (a study's task runs sweeps)
     finally:
         ray.shutdown()
+
+
+LEVERS = ["sweep.finetune_optimizer=carried", "sweep.finetune_warmup=1", "sweep.finetune_critic_iterations=1",
+          "sweep.finetune_noise_std=0.3", "sweep.update=checked", "sweep.check_bodies=2"]  # fmt: skip
+
+
+def test_fine_tuning_levers_train_are_recorded_and_resume_to_the_same_rows(small_basis_file, tmp_path):
+    import torch
+
+    whole = tmp_path / "whole"
+    sweep(tiny(small_basis_file, *LEVERS), whole)
+    _, cand = keys(whole)
+    assert (cand.status == "ok").all()
+    # Each candidate ran 1 critic-only and 1 fine-tuning iteration of 2 envs x 8 steps, and two evaluations.
+    assert (cand.env_steps >= 2 * 2 * 8 + 2 * 2).all()
+    gens = load_table(whole, "generations")
+    assert gens.accepted.notna().all() and np.isfinite(gens.check_incumbent).all()
+    assert np.isfinite(gens.finetune_gain).all()
+    assert gens.finetune_gain.tolist() == pytest.approx(
+        (cand.fitness - cand.return_before).groupby(cand.generation).mean().tolist()
+    )
+    # The carried Adam moments are in the sweep state, with the weights.
+    state = torch.load(whole / "sweep_state.pt", weights_only=True)
+    opt = state["weights"]["optimizer"]
+    assert any(k.startswith("exp_avg_sq.") for k in opt)
+    assert all(float(v.max()) > 0 for k, v in opt.items() if k.startswith("step."))
+    # Stopped after one generation and resumed, the sweep gives the same rows.
+    part = tmp_path / "part"
+    sweep(tiny(small_basis_file, *LEVERS, "sweep.generations=1"), part)
+    sweep(tiny(small_basis_file, *LEVERS), part, resume=True)
+    _, again = keys(part)
+    cols = ["generation", "candidate", "fitness", "return_before", "env_steps"]
+    assert again[cols].sort_values(cols[:2]).values.tolist() == cand[cols].sort_values(cols[:2]).values.tolist()
+    assert load_table(part, "generations").accepted.tolist() == gens.accepted.tolist()
+
+
+@pytest.mark.parametrize(
+    ("setting", "message"),
+    [
+        ("sweep.finetune_optimizer=kept", "finetune_optimizer"),
+        ("sweep.finetune_noise_std=0", "finetune_noise_std"),
+        ("sweep.update=trust", "sweep.update"),
+        ("sweep.check_bodies=0", "check_bodies"),
+        ("sweep.finetune_warmup=-1", "finetune_warmup"),
+    ],  # fmt: skip
+)
+def test_a_bad_fine_tuning_lever_is_a_one_line_error(setting, message):
+    from coevo.config import ConfigError
+
+    with pytest.raises(ConfigError, match=message) as err:
+        load("default", [setting])
+    assert "\n" not in str(err.value)

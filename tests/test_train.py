@@ -175,7 +175,7 @@ def test_design_samples_decode_in_box_and_reach_only_the_envs_that_reset(small_b
         assert np.all(after >= LOWER) and np.all(after <= UPPER)
         partial += 0 < len(reset) < 3
     assert partial >= 2  # steps where some envs reset and the others kept their bodies
-    z = learner._z
+    z = learner.policy.to_latent(torch.as_tensor(learner._action)).numpy()
     assert np.all(z >= space.lower - 1e-6) and np.all(z <= space.upper + 1e-6)
     assert learner.stats["clip_l1"] > 0  # wide samples were clipped into the box, and counted
     env.close()
@@ -204,24 +204,65 @@ def test_env_with_a_design_source_equals_one_given_the_same_bodies():
         assert torch.equal(oa["policy"], ob["policy"]) and torch.equal(ra, rb) and torch.equal(da, db)
 
 
-def test_design_update_moves_the_mean_towards_higher_return(small_basis_file, muscle_names):
+@pytest.mark.parametrize("distribution", ["tanh", "clipped"])
+def test_design_update_moves_the_mean_towards_higher_return(small_basis_file, muscle_names, distribution):
     # A return known in closed form, handed through the learner's own interface: the best design is z*.
     from coevo.morphology.spaces import make_space
 
     torch.manual_seed(0)
     space = make_space(tiny("default", small_basis_file).design, muscle_names)
-    learner = DesignLearner(space, 403, 32, DesignPolicyConfig(learning_rate=3e-2, min_episodes=8))
+    cfg = DesignPolicyConfig(learning_rate=3e-2, min_episodes=8, distribution=distribution)
+    learner = DesignLearner(space, 403, 32, cfg)
     target = np.linspace(-0.4, 0.4, space.dim)
     ids = np.arange(32)
     s0 = np.zeros((32, 403), dtype=np.float32)
     start = np.linalg.norm(learner.policy.mode().numpy() - target)
     for _ in range(60):
         learner.next_designs(ids, s0)
-        returns = -np.sum((learner._z - target) ** 2, axis=1)
+        applied = learner.policy.to_latent(torch.as_tensor(learner._action)).numpy()
+        returns = -np.sum((applied - target) ** 2, axis=1)
         learner.episodes_ended(ids, returns, np.full(32, 10), np.zeros(32, bool))
         learner.update()
     end = np.linalg.norm(learner.policy.mode().numpy() - target)
     assert end < 0.3 * start, (start, end)
+
+
+def test_the_tanh_design_policy_stays_inside_the_box_with_the_density_of_its_samples(small_basis_file, muscle_names):
+    from torch.distributions import AffineTransform, Normal, TanhTransform, TransformedDistribution
+
+    from coevo.morphology.spaces import make_space
+
+    torch.manual_seed(0)
+    space = make_space(tiny("default", small_basis_file).design, muscle_names)
+    s0 = np.zeros((512, 403), dtype=np.float32)
+    squashed = DesignLearner(space, 403, 512, DesignPolicyConfig(init_std=1.0, distribution="tanh"))
+    policy = squashed.policy
+    assert torch.allclose(policy.mode(), torch.zeros(space.dim), atol=1e-5)  # it starts at the unmodified body
+    squashed.next_designs(np.arange(512), s0)
+    u = torch.as_tensor(squashed._action)
+    z = policy.to_latent(u)
+    assert ((z > policy.lower) & (z < policy.upper)).all() and squashed.take_stats()["latent_clipped"] == 0
+    ref = TransformedDistribution(Normal(policy.mean(torch.as_tensor(s0)), policy.std),
+                                  [TanhTransform(), AffineTransform(policy.centre, policy.half)])  # fmt: skip
+    inner = (torch.tanh(u).abs() < 0.99).all(-1)  # where torch's own inverse (atanh of z) is accurate
+    assert inner.sum() > 10
+    got = policy.log_prob(torch.as_tensor(s0), u)
+    assert torch.allclose(got[inner], ref.log_prob(z).sum(-1)[inner], atol=1e-3)
+    # A wide clipped Gaussian puts a share of every coordinate on a wall.
+    clipped = DesignLearner(space, 403, 512, DesignPolicyConfig(init_std=2.0, distribution="clipped"))
+    clipped.next_designs(np.arange(512), s0)
+    assert 0.05 < clipped.take_stats()["latent_clipped"] < 0.9
+
+
+def test_a_checkpoint_made_before_the_choice_keeps_its_clipped_design_policy(sde_run):
+    from coevo.experiment import stored_config
+
+    run, _ = sde_run
+    meta = checkpoint.read(run)["coevo"]["meta"]
+    policy = dict(meta["config"]["train"]["design_policy"])
+    policy.pop("distribution")
+    old = {**meta["config"], "train": {**meta["config"]["train"], "design_policy": policy}}
+    assert stored_config(old).train.design_policy.distribution == "clipped"
 
 
 def test_diverged_episodes_never_reach_the_design_update(small_basis_file, muscle_names):

@@ -78,6 +78,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     augmentation: false  # mirrored copies of every mini-batch (doubles the update)
     mirror_loss: 0.0   # weight of the mirror loss (0 = off)
   design_policy:       # pi_theta(z | s0), one decision per episode
+    distribution: clipped  # clipped | tanh: how a Gaussian sample reaches the latent box (README: design policy)
     hidden: [64, 64]
     init_std: 0.3      # latent units; see README for why
     min_std: 0.02
@@ -100,9 +101,15 @@ sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fin
   controller: null     # shared controller: a coevo train checkpoint or run folder (null: the shipped one if it fits)
   pretrain_iterations: 300  # without a controller: train this config first for this many iterations (0: random)
   finetune_iterations: 5
-  finetune_lr: 0.0003  # fixed schedule, so candidates of a generation are comparable
+  finetune_lr: 0.0003  # the same for every candidate of a generation (README: Sweep inner loop)
+  finetune_optimizer: fresh  # fresh | carried: Adam's moments travel with the shared controller's weights
+  finetune_warmup: 0   # iterations of linear learning-rate warm-up
+  finetune_critic_iterations: 0  # critic-only iterations first (the actor frozen)
+  finetune_noise_std: null  # fixed exploration std while fine-tuning (null: the controller's own)
+  finetune_kl: null    # KL-bounded step: rsl-rl's adaptive schedule with this desired KL
   eval_episodes: 4
-  update: best         # frozen | best | mean | weighted
+  update: best         # frozen | best | mean | weighted | checked
+  check_bodies: 3      # checked: the generation's best bodies the incumbent and the best candidate are compared on
   workers: 2
   worker_cpus: 1
   worker_envs: 16

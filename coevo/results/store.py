@@ -35,6 +35,8 @@ _IDENTITY = [("experiment", pa.string()), ("run_id", pa.string()), ("method", pa
 _PROVENANCE = [("code_version", pa.string()), ("config_hash", pa.string())]
 _F, _I, _S, _LIST = pa.float64(), pa.int64(), pa.string(), pa.list_(pa.float64())
 _GAIT = [(f"gait_{m}", _F) for m in GAIT_METRICS]
+#: What a generation's fine-tuning and the update rule's check measured (generations, version 2).
+_UPDATE = [("finetune_gain", _F), ("accepted", pa.bool_()), ("check_incumbent", _F), ("check_candidate", _F)]
 
 
 def _table(*columns: tuple[str, pa.DataType]) -> pa.Schema:
@@ -44,7 +46,7 @@ def _table(*columns: tuple[str, pa.DataType]) -> pa.Schema:
 #: The tables coevo writes, by name: (schema version, Arrow schema). The README documents every column.
 TABLES: dict[str, tuple[int, pa.Schema]] = {
     "training": (
-        2,
+        3,
         _table(
             ("iteration", _I),
             ("env_steps", _I),
@@ -64,6 +66,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("design_mean", _LIST),
             ("design_std", _LIST),
             ("design_clip_l1", _F),
+            ("design_latent_clipped", _F),
             ("design_episodes", _I),
             ("loss_value", _F),
             ("loss_surrogate", _F),
@@ -138,7 +141,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "generations": (
-        1,
+        2,
         _table(
             ("generation", _I),
             ("best_fitness", _F),
@@ -151,6 +154,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("env_steps", _I),
             ("wall_s", _F),
             ("update_rule", _S),
+            *_UPDATE,
         ),  # fmt: skip
     ),
 }
@@ -161,6 +165,8 @@ REWARD_TERMS = _TERMS
 ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {
     ("candidates", 2): _GAIT,
     ("training", 2): [("action_clipped", _F), ("loss_symmetry", _F)],
+    ("training", 3): [("design_latent_clipped", _F)],
+    ("generations", 2): _UPDATE,
 }
 
 

@@ -1,9 +1,17 @@
 """The SDE design policy π_θ(z | s0) and its episode-level PPO update; it is the envs' :class:`DesignSource`.
 
-One decision per episode: at each env's reset the policy samples a latent z from a Gaussian whose mean is a small
-MLP of s0 and whose log-std is a learned vector; z is clipped into the design space's latent bounds and the
-log-probability kept for PPO is that of the clipped z, the action actually applied. The space decodes z into the
-body (clipping Θ into the box); the env carries it for the whole episode.
+One decision per episode: at each env's reset the policy samples u from a Gaussian whose mean is a small MLP of s0
+and whose log-std is a learned vector, and maps it into the design space's latent box (``distribution``):
+
+- ``tanh``: z = c + h·tanh(u) with c, h the box's centre and half-widths, a bijection onto the open
+  box; the log-probability is the Gaussian's at u minus log|dz/du| (the term cancels in PPO's ratio, the stored
+  action being u). Every sample is a distinct body, and the gradient at a wall is that of a real density. The
+  mean's bias starts at atanh(−c/h), so the first designs are centred on z = 0, the unmodified body.
+- ``clipped`` (the default, and what coevo always did): z = u clipped into the box, the log-probability taken
+  as the density at the clipped z. Once the mean nears a wall most samples clip to the same body, and the density at the wall biases
+  the gradient; ``design_latent_clipped`` in the training table says how often that happens.
+
+The space decodes z into the body (clipping Θ into the box); the env carries it for the whole episode.
 
 Credit: the design action's reward is the episode's **undiscounted return**, the quantity the runs report and the
 sweep's CMA-ES maximises, so the design policy and the outer loop optimise the same thing. Its baseline is a
@@ -35,21 +43,48 @@ from coevo.morphology.spaces import DesignSpace
 
 
 class DesignPolicy(nn.Module):
-    """Gaussian π_θ(z | s0): mean MLP(normalised s0), initially 0 (the unmodified body); learned log-std."""
+    """π_θ(z | s0): a Gaussian over u (mean MLP(normalised s0), learned log-std) mapped into the latent box.
+
+    Initially centred on z = 0 (the unmodified body); see the module docstring for the two mappings.
+    """
 
     def __init__(self, obs_dim: int, lower: np.ndarray, upper: np.ndarray, cfg: DesignPolicyConfig) -> None:
         super().__init__()
         dim = len(lower)
+        self.squashed = cfg.distribution == "tanh"
         # s0 is normalised with the statistics of the first batch of resets, then frozen: a normaliser that kept
         # moving would shift the policy under the stored log-probabilities.
         self.normalizer = EmpiricalNormalization(obs_dim, until=1)
         self.mlp = MLP(obs_dim, dim, list(cfg.hidden), "elu")
-        nn.init.zeros_(self.mlp[-1].weight)
-        nn.init.zeros_(self.mlp[-1].bias)
-        self.log_std = nn.Parameter(torch.full((dim,), math.log(cfg.init_std)))
-        self.min_log_std = math.log(cfg.min_std)
         self.register_buffer("lower", torch.as_tensor(lower, dtype=torch.float32))
         self.register_buffer("upper", torch.as_tensor(upper, dtype=torch.float32))
+        nn.init.zeros_(self.mlp[-1].weight)
+        with torch.no_grad():
+            self.mlp[-1].bias.copy_(self.to_action(torch.zeros(dim)) if self.squashed else torch.zeros(dim))
+        self.log_std = nn.Parameter(torch.full((dim,), math.log(cfg.init_std)))
+        self.min_log_std = math.log(cfg.min_std)
+
+    @property
+    def centre(self) -> torch.Tensor:
+        """(dim,) the latent box's centre (derived, not stored: checkpoints keep the state dict they had)."""
+        return (self.upper + self.lower) / 2
+
+    @property
+    def half(self) -> torch.Tensor:
+        """(dim,) the latent box's half-widths."""
+        return (self.upper - self.lower) / 2
+
+    def to_latent(self, u: torch.Tensor) -> torch.Tensor:
+        """The latent z an action u applies (inside the box)."""
+        if self.squashed:
+            return self.centre + self.half * torch.tanh(u)
+        return torch.maximum(torch.minimum(u, self.upper), self.lower)
+
+    def to_action(self, z: torch.Tensor) -> torch.Tensor:
+        """An action u whose latent is ``z`` (tanh: the inverse, for z strictly inside the box)."""
+        if self.squashed:
+            return torch.atanh(((z - self.centre) / self.half).clamp(-1 + 1e-6, 1 - 1e-6))
+        return z
 
     @property
     def std(self) -> torch.Tensor:
@@ -57,32 +92,36 @@ class DesignPolicy(nn.Module):
         return self.log_std.clamp(min=self.min_log_std).exp()
 
     def mean(self, s0: torch.Tensor) -> torch.Tensor:
-        """(B, dim) the Gaussian's mean (unclipped)."""
+        """(B, dim) the Gaussian's mean over u."""
         return self.mlp(self.normalizer(s0))
 
-    def log_prob(self, s0: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        """(B,) log-density of the applied latents ``z``."""
-        return torch.distributions.Normal(self.mean(s0), self.std, validate_args=False).log_prob(z).sum(-1)
+    def log_prob(self, s0: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """(B,) log-probability of the stored actions ``u`` (clipped: the applied latents themselves)."""
+        logp = torch.distributions.Normal(self.mean(s0), self.std, validate_args=False).log_prob(u).sum(-1)
+        if self.squashed:  # change of variables z = c + h·tanh(u)
+            logp = logp - (torch.log(self.half) + 2 * (math.log(2) - u - nn.functional.softplus(-2 * u))).sum(-1)
+        return logp
 
     @torch.no_grad()
-    def sample(self, s0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Latents clipped into the latent bounds, and their log-probabilities."""
+    def sample(self, s0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Actions u, the latents z they apply, and their log-probabilities."""
         self.normalizer.update(s0)
-        z = self.mean(s0) + self.std * torch.randn(s0.shape[0], self.lower.shape[0])
-        z = torch.maximum(torch.minimum(z, self.upper), self.lower)
-        return z, self.log_prob(s0, z)
+        raw = self.mean(s0) + self.std * torch.randn(s0.shape[0], self.lower.shape[0])
+        z = self.to_latent(raw)
+        u = raw if self.squashed else z  # clipped: the log-probability is taken at the clipped value
+        return u, z, self.log_prob(s0, u)
 
     @torch.no_grad()
     def mode(self, s0: torch.Tensor | None = None) -> torch.Tensor:
-        """(dim,) the design at ``s0`` (default: the mean start state), clipped into the bounds."""
+        """(dim,) the design at ``s0`` (default: the mean start state): the latent of the Gaussian's mean."""
         s0 = self.normalizer.mean[None] if s0 is None else s0
-        return torch.maximum(torch.minimum(self.mean(s0)[0], self.upper), self.lower)
+        return self.to_latent(self.mean(s0)[0])
 
 
 @dataclass
 class _Episode:
     s0: np.ndarray
-    z: np.ndarray
+    action: np.ndarray  # u (clipped: the applied z)
     log_prob: float
     advantage: float
     iteration: int
@@ -101,21 +140,22 @@ class DesignLearner:
         self.buffer: deque[_Episode] = deque(maxlen=cfg.buffer)
         # The decision of each env's running episode: s0, z, log-prob, the iteration it was drawn in.
         self._s0 = np.zeros((num_envs, obs_dim), dtype=np.float32)
-        self._z = np.zeros((num_envs, space.dim), dtype=np.float32)
+        self._action = np.zeros((num_envs, space.dim), dtype=np.float32)  # u, from which z = policy.to_latent(u)
         self._logp = np.zeros(num_envs, dtype=np.float32)
         self._drawn_in = np.zeros(num_envs, dtype=np.int64)
         self._live = np.zeros(num_envs, dtype=bool)
-        self.stats = {"designs": 0, "clip_l1": 0.0, "episodes": 0, "diverged": 0}
+        keys = ("designs", "clip_l1", "latent_clipped", "episodes", "diverged")
+        self.stats: dict[str, float] = dict.fromkeys(keys, 0)
 
     # -- DesignSource ------------------------------------------------------------------------------------------
     def next_designs(self, env_ids: np.ndarray, s0: np.ndarray) -> np.ndarray:
         """Sample a latent per env, decode it; remember the decision until its episode ends."""
         # Called from inside the runner's inference mode: leave it, so the normaliser's buffers stay normal tensors.
         with torch.inference_mode(False):
-            z, logp = self.policy.sample(torch.as_tensor(s0, dtype=torch.float32))
-        z_np = z.numpy().astype(np.float64)
-        decoded = self.space.decode(z_np)
-        self._s0[env_ids], self._z[env_ids], self._logp[env_ids] = s0, z.numpy(), logp.numpy()
+            u, z, logp = self.policy.sample(torch.as_tensor(s0, dtype=torch.float32))
+        decoded = self.space.decode(z.numpy().astype(np.float64))
+        self._s0[env_ids], self._action[env_ids], self._logp[env_ids] = s0, u.numpy(), logp.numpy()
+        self.stats["latent_clipped"] += float(((z <= self.policy.lower) | (z >= self.policy.upper)).sum())
         self._drawn_in[env_ids] = self.iteration
         self._live[env_ids] = True
         self.stats["designs"] += len(env_ids)
@@ -138,7 +178,7 @@ class DesignLearner:
             advantage = ret - self.baseline
             d = self.cfg.baseline_decay
             self.baseline = d * self.baseline + (1 - d) * ret
-            self.buffer.append(_Episode(self._s0[i].copy(), self._z[i].copy(), float(self._logp[i]), advantage,
+            self.buffer.append(_Episode(self._s0[i].copy(), self._action[i].copy(), float(self._logp[i]), advantage,
                                         int(self._drawn_in[i])))  # fmt: skip
             self.stats["episodes"] += 1
 
@@ -152,12 +192,12 @@ class DesignLearner:
         if len(self.buffer) < self.cfg.min_episodes:
             return out
         s0 = torch.as_tensor(np.stack([e.s0 for e in self.buffer]))
-        z = torch.as_tensor(np.stack([e.z for e in self.buffer]))
+        u = torch.as_tensor(np.stack([e.action for e in self.buffer]))
         old = torch.as_tensor([e.log_prob for e in self.buffer])
         adv = torch.as_tensor([e.advantage for e in self.buffer], dtype=torch.float32)
         adv = (adv - adv.mean()) / (adv.std() + 1e-8) if len(adv) > 1 else adv * 0
         for _ in range(self.cfg.epochs):
-            ratio = torch.exp(self.policy.log_prob(s0, z) - old)
+            ratio = torch.exp(self.policy.log_prob(s0, u) - old)
             clipped = ratio.clamp(1 - self.cfg.clip, 1 + self.cfg.clip)
             surrogate = -torch.min(ratio * adv, clipped * adv).mean()
             entropy = 0.5 + 0.5 * math.log(2 * math.pi) + self.policy.log_std.clamp(min=self.policy.min_log_std)
@@ -171,9 +211,11 @@ class DesignLearner:
         return out
 
     def take_stats(self) -> dict[str, float]:
-        """Designs drawn, mean clipping, episodes used and diverged since the last call."""
-        s, self.stats = self.stats, {"designs": 0, "clip_l1": 0.0, "episodes": 0, "diverged": 0}
+        """Since the last call: designs drawn, clipping (of Θ; latent coordinates on a wall), episodes, divergences."""
+        s, self.stats = self.stats, dict.fromkeys(self.stats, 0)
         s["clip_l1"] = s["clip_l1"] / s["designs"] if s["designs"] else 0.0
+        coords = s["designs"] * self.space.dim
+        s["latent_clipped"] = s["latent_clipped"] / coords if coords else 0.0
         return s
 
     # -- checkpoints -------------------------------------------------------------------------------------------
@@ -187,7 +229,8 @@ class DesignLearner:
             "baseline": self.baseline,
             "buffer": {
                 "s0": torch.as_tensor(np.stack([e.s0 for e in buf])) if buf else torch.zeros(0),
-                "z": torch.as_tensor(np.stack([e.z for e in buf])) if buf else torch.zeros(0),
+                # the actions, under the key a clipped policy's checkpoints have always used
+                "z": torch.as_tensor(np.stack([e.action for e in buf])) if buf else torch.zeros(0),
                 "log_prob": torch.as_tensor([e.log_prob for e in buf]),
                 "advantage": torch.as_tensor([e.advantage for e in buf]),
                 "iteration": torch.as_tensor([e.iteration for e in buf], dtype=torch.long),

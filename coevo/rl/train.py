@@ -266,7 +266,8 @@ class _Recorder:
             return float(ep[key].double().mean()) if n_ep else math.nan
 
         design = alg.design_summary()
-        stats = alg.designer.take_stats() if alg.designer is not None else {"clip_l1": 0.0, "episodes": 0}
+        stats = alg.designer.take_stats() if alg.designer is not None else {"clip_l1": 0.0, "episodes": 0,
+                                                                            "latent_clipped": 0.0}  # fmt: skip
         steps = self.cfg.train.steps_per_env * env.num_envs
         row = {
             **self.fixed,
@@ -288,6 +289,7 @@ class _Recorder:
             "design_mean": design["mean"].tolist(),
             "design_std": design["std"].tolist(),
             "design_clip_l1": float(stats["clip_l1"]),
+            "design_latent_clipped": float(stats["latent_clipped"]),
             "design_episodes": int(stats["episodes"]),
             "loss_value": rec.losses.get("value", math.nan),
             "loss_surrogate": rec.losses.get("surrogate", math.nan),

@@ -52,7 +52,7 @@ from coevo.rl.train import (
 )
 from coevo.search import cluster
 from coevo.search.dispatch import dispatch
-from coevo.search.worker import CandidateWorker, Weights, to_numpy, to_tensors
+from coevo.search.worker import CandidateWorker, Weights, checkpoint_moments, to_numpy, to_tensors
 from coevo.sim.gait import METRICS as GAIT_METRICS
 
 STATE = "sweep_state.pt"
@@ -113,7 +113,10 @@ def _controller(
         critic.load_state_dict(data["critic_state_dict"])
     except RuntimeError as err:
         raise checkpoint.CheckpointError(f"{data['path']}: its networks do not load ({err})") from None
-    return cfg, to_numpy(actor, critic), data["path"]
+    weights = to_numpy(actor, critic)
+    if cfg.sweep.finetune_optimizer == "carried":
+        weights["optimizer"] = checkpoint_moments(data)  # the moments its training ended with
+    return cfg, weights, data["path"]
 
 
 def _start_z(cfg: ExperimentConfig, space: DesignSpace) -> np.ndarray:
@@ -210,11 +213,15 @@ def _cma(space: DesignSpace, z0: np.ndarray, cfg: ExperimentConfig) -> Any:
 
 
 def _update(rule: str, weights: Weights, results: list[tuple[float, Weights]]) -> Weights:
-    """The shared controller after a generation, from (fitness, fine-tuned weights) of its successful candidates."""
+    """The shared controller after a generation, from (fitness, fine-tuned weights) of its successful candidates.
+
+    Adam's moments, when the sweep carries them (the ``optimizer`` entry), follow as the weights do. ``checked`` is
+    ``best`` here; :func:`_checked` decides beforehand whether the best candidate is adopted at all.
+    """
     if rule == "frozen" or not results:
         return weights
     ranked = sorted(results, key=lambda r: -r[0])
-    if rule == "best":
+    if rule in ("best", "checked"):
         return ranked[0][1]
     if rule == "mean":
         w = np.full(len(ranked), 1 / len(ranked))
@@ -224,9 +231,9 @@ def _update(rule: str, weights: Weights, results: list[tuple[float, Weights]]) -
         w /= w.sum()
         ranked = ranked[:mu]
     out: Weights = {}
-    for name in weights:
+    for name, arrays in ranked[0][1].items():
         out[name] = {}
-        for k, v in weights[name].items():
+        for k, v in arrays.items():
             stacked = np.stack([r[1][name][k] for r in ranked]).astype(np.float64)
             mixed = np.tensordot(w, stacked, axes=1)
             out[name][k] = mixed.round().astype(v.dtype) if v.dtype.kind in "iu" else mixed.astype(v.dtype)
@@ -296,8 +303,16 @@ def sweep(
             if state.es is not None:
                 state.es.tell(zs.tolist(), [-f for f in fit])  # cma minimises
             ok = [(done[i]["fitness"], done[i]["weights"]) for i in range(len(zs)) if done[i]["status"] != "failed"]
+            check: dict[str, Any] = {"accepted": None, "check_incumbent": math.nan, "check_candidate": math.nan}
+            check_steps = 0
+            if sw.update == "checked" and ok:
+                check, check_steps, interrupted = _checked(done, zs, eval_seed, workers, sw.check_bodies, sw.attempts)
+                if interrupted:  # the generation is redone on resume, its candidate rows replaced
+                    break
+                if not check["accepted"]:
+                    ok = []  # the incumbent stays
             state.weights = _update(sw.update, state.weights, ok)
-            gen_steps = sum(done[i].get("env_steps", 0) for i in done)
+            gen_steps = sum(done[i].get("env_steps", 0) for i in done) + check_steps
             state.env_steps += gen_steps
             state.wall_s += time.perf_counter() - gen_start
             best_i = int(np.argmax(fit))
@@ -319,6 +334,8 @@ def sweep(
                 "env_steps": state.env_steps,
                 "wall_s": state.wall_s,
                 "update_rule": sw.update,
+                "finetune_gain": _finetune_gain(done),
+                **check,
             }
             write_part(run_dir, "generations", f"gen-{g:05d}", [gen_row])
             if state.best is not None:
@@ -354,6 +371,38 @@ def sweep(
         "controller": controller_from,
         "best": state.best,
     }
+
+
+def _finetune_gain(done: dict[int, dict[str, Any]]) -> float:
+    """Mean over the generation's evaluated candidates of (return after fine-tuning − return before)."""
+    gains = [r["fitness"] - r["return_before"] for r in done.values() if r["status"] != "failed"]
+    return float(np.mean(gains)) if gains else math.nan
+
+
+def _checked(
+    done: dict[int, dict[str, Any]], zs: np.ndarray, eval_seed: int, workers: list, bodies: int, attempts: int
+) -> tuple[dict[str, Any], int, bool]:
+    """Update rule ``checked``: whether the best candidate's weights beat the incumbent on the best bodies.
+
+    Both are compared on the same bodies, seeds and episodes: the incumbent's figures are the candidates'
+    ``return_before`` (it was evaluated on each body before fine-tuning), the best candidate's are its own fitness
+    plus an evaluation on each other elite body. Returns the figures, the env steps the check took, and whether it
+    was interrupted.
+    """
+    import ray
+
+    good = sorted((i for i in done if done[i]["status"] != "failed"), key=lambda i: -done[i]["fitness"])
+    best, others = good[0], good[1:bodies]
+    ref = ray.put(done[best]["weights"])
+    got = dispatch(others, lambda e, worker, _: worker.check.remote(ref, zs[e], eval_seed), attempts, slots=workers,
+                   ping=lambda w: w.pid.remote(), label="sweep worker")  # fmt: skip
+    checked = [e for e in others if e in got.outcomes and got.outcomes[e].ok]
+    candidate = [done[best]["fitness"], *(got.outcomes[e].result["return_mean"] for e in checked)]
+    incumbent = [done[e]["return_before"] for e in (best, *checked)]
+    steps = sum(got.outcomes[e].result["env_steps"] for e in checked)
+    figures = {"accepted": bool(np.mean(candidate) >= np.mean(incumbent)),
+               "check_incumbent": float(np.mean(incumbent)), "check_candidate": float(np.mean(candidate))}  # fmt: skip
+    return figures, steps, got.interrupted
 
 
 def _submit_candidate(ref: Any, zs: np.ndarray, eval_seed: int, seed0: int, i: int, worker: Any, attempt: int) -> Any:

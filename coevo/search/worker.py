@@ -1,9 +1,12 @@
 """A sweep worker: one VecEnv and one rsl-rl runner for the whole sweep, fine-tuning and evaluating candidates.
 
 Plain Python (the driver wraps it as a Ray actor): nothing is rebuilt per candidate and no model is pickled; a
-candidate arrives as a latent z and the shared controller as numpy arrays. Fine-tuning uses a fixed learning
-rate and a fresh optimiser state per candidate, so the candidates of a generation are comparable; evaluation is
-:func:`coevo.rl.evaluate.evaluate` on an env kept for it, with the generation's seeds.
+candidate arrives as a latent z and the shared controller as numpy arrays (with its Adam moments when
+``sweep.finetune_optimizer`` is ``carried``). Every candidate of a generation starts from the same weights, optimiser
+state and learning rate, so they stay comparable. The fine-tuning levers (README, "Sweep: the inner loop"): a
+learning rate (``finetune_lr``) with an optional linear warm-up, critic-only iterations first, a fixed exploration
+noise, a KL-adapted step. Evaluation is :func:`coevo.rl.evaluate.evaluate` on an env kept for it, with the
+generation's seeds.
 """
 
 from __future__ import annotations
@@ -40,9 +43,39 @@ def to_tensors(arrays: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
 
 
 def load_numpy(actor: torch.nn.Module, critic: torch.nn.Module, weights: Weights) -> None:
-    """Inverse of :func:`to_numpy`."""
+    """Inverse of :func:`to_numpy` (an ``optimizer`` entry, if any, is for :func:`load_moments`)."""
     for name, m in (("actor", actor), ("critic", critic)):
         m.load_state_dict(to_tensors(weights[name]))
+
+
+def moments(optimizer: torch.optim.Optimizer) -> dict[str, np.ndarray]:
+    """Adam's per-parameter state as flat numpy arrays (``exp_avg.<i>``, ``exp_avg_sq.<i>``, ``step.<i>``).
+
+    Flat and named like a state dict, so the sweep's update rules mix moments exactly as they mix weights.
+    """
+    return {f"{key}.{i}": torch.as_tensor(v).detach().cpu().numpy().copy()
+            for i, state in optimizer.state_dict()["state"].items() for key, v in state.items()}  # fmt: skip
+
+
+def load_moments(optimizer: torch.optim.Optimizer, arrays: dict[str, np.ndarray] | None) -> None:
+    """Inverse of :func:`moments`; None or empty: a fresh optimiser state."""
+    optimizer.state.clear()
+    if not arrays:
+        return
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    for name, value in arrays.items():
+        key, index = name.rsplit(".", 1)
+        state.setdefault(int(index), {})[key] = torch.as_tensor(np.array(value))
+    sd = optimizer.state_dict()
+    sd["state"] = state
+    optimizer.load_state_dict(sd)
+
+
+def checkpoint_moments(data: dict[str, Any]) -> dict[str, np.ndarray]:
+    """The Adam moments a coevo checkpoint saved with its controller (empty when it has none)."""
+    opt = data.get("optimizer_state_dict") or {}
+    return {f"{key}.{i}": torch.as_tensor(v).numpy().copy()
+            for i, state in opt.get("state", {}).items() for key, v in state.items()}  # fmt: skip
 
 
 class CandidateWorker:
@@ -54,7 +87,9 @@ class CandidateWorker:
         sw = base.sweep
         threads = sw.worker_cpus
         torch.set_num_threads(threads)
-        ppo = dataclasses.replace(base.train.ppo, learning_rate=sw.finetune_lr, schedule="fixed")
+        kl = sw.finetune_kl is not None
+        ppo = dataclasses.replace(base.train.ppo, learning_rate=sw.finetune_lr, schedule="adaptive" if kl else "fixed",
+                                  desired_kl=sw.finetune_kl if kl else base.train.ppo.desired_kl)  # fmt: skip
         self.cfg = dataclasses.replace(
             base,
             sim=dataclasses.replace(base.sim, num_envs=sw.worker_envs, threads=threads),
@@ -69,6 +104,8 @@ class CandidateWorker:
         self.runner = Runner(self.env, runner_config(fixed, {}), None, lambda _: None)
         self.eval_env = MyoLegVecEnv(base.terrain, SimConfig(num_envs=sw.eval_episodes, threads=threads), base.task)
         self.controller = Controller(self.runner.alg.actor, base, self.space, None, "shared", 0)
+        if sw.finetune_noise_std is not None and not hasattr(self.runner.alg.actor.distribution, "std_param"):
+            raise ValueError("sweep.finetune_noise_std needs a Gaussian action distribution with a learned std")
 
     def evaluate_candidate(self, weights: Weights, z: np.ndarray, eval_seed: int, seed: int) -> dict[str, Any]:
         """Load the shared weights, evaluate, fine-tune on the body of ``z``, evaluate again; return the figures.
@@ -79,22 +116,17 @@ class CandidateWorker:
         torch.manual_seed(seed)
         self.env.reseed(seed)
         alg = self.runner.alg
-        load_numpy(alg.actor, alg.critic, weights)
-        alg.optimizer.state.clear()
-        alg.learning_rate = self.cfg.sweep.finetune_lr
-        for group in alg.optimizer.param_groups:
-            group["lr"] = alg.learning_rate
-        decoded = self.space.decode(np.asarray(z, dtype=float))
         sw = self.cfg.sweep
+        load_numpy(alg.actor, alg.critic, weights)
+        load_moments(alg.optimizer, weights.get("optimizer") if sw.finetune_optimizer == "carried" else None)
+        decoded = self.space.decode(np.asarray(z, dtype=float))
         before = evaluate(
             self.controller, decoded.triads, self.cfg.terrain, sw.eval_episodes, eval_seed, env=self.eval_env
         )
         diverged0, steps = self.env.diverged_total, 0
         if sw.finetune_iterations:
             self.env.set_designs(decoded.triads, now=True)
-            alg.train_mode()
-            self.runner.learn(sw.finetune_iterations)
-            steps += sw.finetune_iterations * self.env.num_envs * self.cfg.train.steps_per_env
+            steps += self._finetune()
         after = evaluate(
             self.controller, decoded.triads, self.cfg.terrain, sw.eval_episodes, eval_seed, env=self.eval_env
         )
@@ -114,8 +146,54 @@ class CandidateWorker:
             "wall_s": time.perf_counter() - start,
             "node": self.node,
             "worker": self.worker_id,
-            "weights": to_numpy(alg.actor, alg.critic),
+            "weights": self.shared_state(),
         }
+
+    def check(self, weights: Weights, z: np.ndarray, eval_seed: int) -> dict[str, Any]:
+        """Evaluate ``weights`` as they are (no fine-tuning) on the body of ``z``: the update rule's check."""
+        load_numpy(self.runner.alg.actor, self.runner.alg.critic, weights)
+        decoded = self.space.decode(np.asarray(z, dtype=float))
+        sw = self.cfg.sweep
+        out = evaluate(
+            self.controller, decoded.triads, self.cfg.terrain, sw.eval_episodes, eval_seed, env=self.eval_env
+        )
+        return {"return_mean": out["return_mean"], "env_steps": int(sum(e["length"] for e in out["per_episode"]))}
+
+    def shared_state(self) -> Weights:
+        """The controller's weights, with its Adam moments when the sweep carries them."""
+        alg = self.runner.alg
+        out = to_numpy(alg.actor, alg.critic)
+        if self.cfg.sweep.finetune_optimizer == "carried":
+            out["optimizer"] = moments(alg.optimizer)
+        return out
+
+    def _finetune(self) -> int:
+        """The candidate's PPO iterations with the sweep's levers; returns the env steps they took."""
+        alg, sw = self.runner.alg, self.cfg.sweep
+        std = getattr(alg.actor.distribution, "std_param", None)
+        learns_std = std is not None and std.requires_grad
+        if sw.finetune_noise_std is not None and std is not None:
+            with torch.no_grad():
+                std.fill_(sw.finetune_noise_std)
+        total = sw.finetune_critic_iterations + sw.finetune_iterations
+        alg.train_mode()
+        try:
+            for it in range(total):
+                actor_its = it - sw.finetune_critic_iterations  # < 0: a critic-only iteration
+                alg.actor.requires_grad_(actor_its >= 0)
+                if std is not None and sw.finetune_noise_std is not None:
+                    std.requires_grad_(False)
+                if it == 0 or sw.finetune_warmup:  # the KL-adapted step keeps its own rate after the start
+                    ramp = min(1.0, (max(actor_its, 0) + 1) / (sw.finetune_warmup + 1))
+                    alg.learning_rate = sw.finetune_lr * ramp
+                    for group in alg.optimizer.param_groups:
+                        group["lr"] = alg.learning_rate
+                self.runner.learn(1)
+        finally:
+            alg.actor.requires_grad_(True)
+            if std is not None:
+                std.requires_grad_(learns_std)
+        return total * self.env.num_envs * self.cfg.train.steps_per_env
 
     def pid(self) -> int:
         """The worker's process id (tests kill it)."""
