@@ -445,6 +445,15 @@ def cmd_sweep(args: argparse.Namespace) -> None:
         raise SystemExit(130)  # Ctrl-C: the candidates in flight were recorded; --resume continues
 
 
+def cmd_final(args: argparse.Namespace) -> None:
+    """An entrant's final body: fine-tuned from the same start controller for a fixed budget, then evaluated."""
+    from coevo.search.final import describe, final
+
+    row = final(_config(args), args.source, args.out, args.iterations, args.episodes, args.seed, args.label,
+                args.controller)  # fmt: skip
+    _emit(args, row, describe(row))
+
+
 def cmd_study(args: argparse.Namespace) -> None:
     """A grid of training runs and sweeps as Ray tasks into one results root: progress on stderr, summary on stdout."""
     from coevo.search.study import study_command
@@ -549,6 +558,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--submit", action="store_true", help="submit the sweep as a Ray job to the cluster and follow its logs"
     )
+
+    p = add("final", cmd_final, "fine-tune a start controller on an entrant's final body and evaluate it")
+    _common(p)
+    p.add_argument("source", help="a sweep folder (best design), a train run or checkpoint (design policy mean), a "
+                   "design JSON (in --config's space), or 'unmodified'")  # fmt: skip
+    p.add_argument("--controller", help="start controller (default: sweep.controller, else the shipped one that fits)")
+    p.add_argument("--iterations", type=int, default=50, help="fine-tuning PPO iterations on the body")
+    p.add_argument("--episodes", type=int, default=8, help="deterministic evaluation episodes")
+    p.add_argument("--seed", type=int, default=0, help="seed of the fine-tuning and of the first episode")
+    p.add_argument("--label", help="the entrant's name in the finals table (default: <kind>-<method>)")
+    p.add_argument("--out", default="results/final", help="folder of the finals table (a path or URI)")
 
     p = add("study", cmd_study, "a grid of training runs and sweeps (a study file) as Ray tasks, resumable")
     p.add_argument("study", nargs="?", help="a study file, or a shipped study (coevo/studies/: paper, debug, small)")

@@ -145,7 +145,11 @@ class SweepConfig:
     population: int = option(8, "candidates per generation", ge=2)
     sigma0: float = option(0.3, "initial CMA-ES step size in latent units (as train.design_policy.init_std)", gt=0)
     seed: int = option(0, "CMA-ES seed; evaluation seeds are derived per generation", ge=0)
-    start: str | None = option(None, "initial mean: a design JSON with 'z' or a train run/checkpoint (null: z = 0)")
+    start: str | None = option(
+        None,
+        "initial mean: a design JSON with 'z' or a train run/checkpoint (null: the shared controller's design policy "
+        "mean when it has one over this space, else z = 0)",
+    )
     controller: str | None = option(
         None,
         "shared controller: a coevo train checkpoint or run folder (null: the shipped controller of the method when "

@@ -70,6 +70,22 @@ def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
     assert main([*rollout, "--set", f"design.basis={small_basis_file}"]) == 0
     assert sweep(tiny(small_basis_file, f"sweep.start={run / 'best_design.json'}", "sweep.generations=1",
                       f"sweep.controller={run / 'controller'}"), tmp_path / "again")["generations"] == 1  # fmt: skip
+    # The comparison's last step: this sweep's best body, the design policy's body of its controller run, and the
+    # unmodified body, each fine-tuned from the same controller for the same budget and evaluated (coevo final).
+    finals = tmp_path / "finals"
+    args = ["final", "--out", str(finals), "--controller", str(run / "controller"), "--iterations", "2",
+            "--episodes", "2", *[f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}"]]]  # fmt: skip
+    for source in (str(run), str(run / "controller"), "unmodified", "unmodified"):  # the last a rerun: replaced
+        assert main([*args, source]) == 0
+    rows = load_table(finals, "finals").set_index("kind")
+    assert sorted(rows.index) == ["sweep", "train", "unmodified"]
+    assert rows.loc["sweep", "z"].tolist() == pytest.approx(json.loads((run / "best_design.json").read_text())["z"])
+    assert not len(rows.loc["unmodified", "z"]) and rows.loc["unmodified", "method"] == "fixed"
+    # 2 iterations of 2 envs x 8 steps each, plus two evaluations of 2 episodes
+    assert (rows.env_steps >= 2 * 2 * 8 + 4).all() and np.isfinite(rows.return_mean).all()
+    assert rows.controller.nunique() == 1 and (rows.finetune_iterations == 2).all()
+    for bad in (["nothing"], ["unmodified", "--iterations", "-1"]):  # one-line errors, exit status 2
+        assert main([*args, *bad]) == 2
 
 
 def test_fixed_body_sweep_is_the_baseline_without_search(tmp_path):
@@ -200,6 +216,8 @@ def test_bench_sweep_json(small_basis_file, capsys):
     assert one["workers"] == 1 and two["workers"] == 2 and one["candidates"] == two["candidates"] == 3
     assert 0 <= one["overhead_fraction"] < 1 and one["candidates_per_hour"] > 0
     assert figures["scaling_efficiency"] == pytest.approx(figures["worker_speedup"] / figures["raw_scaling"])
+    put = figures["broadcast"]  # Adam's moments are two more arrays per weight: about three times the bytes
+    assert 2.5 < put["carried"]["mb"] / put["fresh"]["mb"] < 3.5 and put["carried"]["put_ms"] > 0
 
 
 def test_a_sweep_starts_from_a_train_runs_design_policy_mean(small_basis_file, tmp_path):
@@ -212,11 +230,16 @@ def test_a_sweep_starts_from_a_train_runs_design_policy_mean(small_basis_file, t
     )
     train(cfg, tmp_path / "run")
     space = design_space(cfg)
-    z = _start_z(load("default", [*TINY, f"design.basis={small_basis_file}", f"sweep.start={tmp_path / 'run'}"]), space)
-    np.testing.assert_allclose(z, load_controller(tmp_path / "run").default_z())
-    assert np.abs(z).sum() > 0  # the design policy moved, so this is not the default z = 0
+    run = str(tmp_path / "run")
+    z = _start_z(load("default", [*TINY, f"design.basis={small_basis_file}", f"sweep.start={run}"]), space, "random")
+    np.testing.assert_allclose(z, load_controller(run).default_z())
+    assert np.abs(z).sum() > 0  # the design policy moved, so this is not z = 0
+    # Unset, the start is the body the shared controller was trained on: its design policy's mean.
+    unset = load("default", [*TINY, f"design.basis={small_basis_file}"])
+    np.testing.assert_allclose(_start_z(unset, space, run), z)
+    assert not _start_z(unset, space, "random").any()  # random weights: the unmodified body
     with pytest.raises(Exception, match="another design space"):
-        _start_z(load("direct", [*TINY, f"sweep.start={tmp_path / 'run'}"]), design_space(load("direct")))
+        _start_z(load("direct", [*TINY, f"sweep.start={run}"]), design_space(load("direct")), "random")
 
 
 def test_a_worker_that_cannot_start_stops_the_sweep_with_its_error(small_basis_file, tmp_path):
@@ -254,6 +277,10 @@ def test_fine_tuning_levers_train_are_recorded_and_resume_to_the_same_rows(small
     assert (cand.env_steps >= 2 * 2 * 8 + 2 * 2).all()
     gens = load_table(whole, "generations")
     assert gens.accepted.notna().all() and np.isfinite(gens.check_incumbent).all()
+    for _, row in gens.iterrows():  # the check compared the incumbent and the best candidate on the 2 best bodies
+        elite = cand[cand.generation == row.generation].nlargest(2, "fitness")
+        assert row.check_incumbent == pytest.approx(elite.return_before.mean())
+        assert row.accepted == (row.check_candidate >= row.check_incumbent)
     assert np.isfinite(gens.finetune_gain).all()
     assert gens.finetune_gain.tolist() == pytest.approx(
         (cand.fitness - cand.return_before).groupby(cand.generation).mean().tolist()

@@ -97,7 +97,7 @@ sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fin
   population: 8
   sigma0: 0.3          # latent units, the same scale as train.design_policy.init_std
   seed: 0
-  start: null          # initial mean: design JSON with z, or a train run/checkpoint (its design policy mean)
+  start: null          # initial mean: design JSON with z, or a train run/checkpoint (null: the controller's design)
   controller: null     # shared controller: a coevo train checkpoint or run folder (null: the shipped one if it fits)
   pretrain_iterations: 300  # without a controller: train this config first for this many iterations (0: random)
   finetune_iterations: 5

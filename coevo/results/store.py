@@ -140,6 +140,31 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("error", _S),
         ),  # fmt: skip
     ),
+    "finals": (
+        1,
+        _table(
+            ("entrant", _S),
+            ("source", _S),
+            ("kind", _S),
+            ("controller", _S),
+            ("space", _S),
+            ("z", _LIST),
+            ("sigma", _LIST),
+            ("nu", _LIST),
+            ("kappa", _LIST),
+            ("finetune_iterations", _I),
+            ("episodes", _I),
+            ("return_before", _F),
+            ("return_mean", _F),
+            ("return_std", _F),
+            ("length_mean", _F),
+            ("fell_fraction", _F),
+            ("diverged", _I),
+            ("env_steps", _I),
+            ("wall_s", _F),
+            *_GAIT,
+        ),  # fmt: skip
+    ),
     "generations": (
         2,
         _table(

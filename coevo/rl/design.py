@@ -8,8 +8,8 @@ and whose log-std is a learned vector, and maps it into the design space's laten
   action being u). Every sample is a distinct body, and the gradient at a wall is that of a real density. The
   mean's bias starts at atanh(−c/h), so the first designs are centred on z = 0, the unmodified body.
 - ``clipped`` (the default, and what coevo always did): z = u clipped into the box, the log-probability taken
-  as the density at the clipped z. Once the mean nears a wall most samples clip to the same body, and the density at the wall biases
-  the gradient; ``design_latent_clipped`` in the training table says how often that happens.
+  as the density at the clipped z. Once the mean nears a wall most samples clip to the same body, and the
+  density at the wall biases the gradient; ``design_latent_clipped`` in the training table says how often that happens.
 
 The space decodes z into the body (clipping Θ into the box); the env carries it for the whole episode.
 

@@ -5,7 +5,8 @@ local sweep with 1 and with 2 workers (random starting weights, no pretraining; 
 for the actors to build, is a warm-up). Reported per sweep: candidates per hour, and the dispatch overhead — the
 share of the workers' time not spent inside candidates (putting weights, dispatch, collection, the driver's
 writes, waiting for the generation's slowest candidate) — and the scaling efficiency: the 2-worker speed-up over
-raw ``mj_step``'s 2-thread speed-up.
+raw ``mj_step``'s 2-thread speed-up. Then the size and ``ray.put`` time of the shared controller each generation
+broadcasts, with and without Adam's moments (``sweep.finetune_optimizer: carried``).
 """
 
 from __future__ import annotations
@@ -43,6 +44,34 @@ def _measure(cfg: ExperimentConfig, workers: int, folder: Path) -> dict[str, flo
     }
 
 
+def broadcast_cost(cfg: ExperimentConfig, repeats: int = 20) -> dict[str, dict[str, float]]:
+    """Size and ``ray.put`` time of the shared controller a generation broadcasts, without and with Adam's moments.
+
+    The controller is the config's networks after one optimiser step (so the moments exist); Ray must be running.
+    """
+    import pickle
+    import time
+
+    import ray
+    import torch
+
+    from coevo.rl.evaluate import build_models
+    from coevo.search.worker import moments, to_numpy
+
+    actor, critic = build_models(cfg)
+    opt = torch.optim.Adam([*actor.parameters(), *critic.parameters()], lr=1e-4)
+    sum(p.sum() for p in [*actor.parameters(), *critic.parameters()]).backward()
+    opt.step()
+    plain = to_numpy(actor, critic)
+    out = {}
+    for name, weights in (("fresh", plain), ("carried", {**plain, "optimizer": moments(opt)})):
+        start = time.perf_counter()
+        for _ in range(repeats):
+            ray.put(weights)
+        out[name] = {"mb": len(pickle.dumps(weights)) / 1e6, "put_ms": 1000 * (time.perf_counter() - start) / repeats}
+    return out
+
+
 def run_sweep_bench(cfg: ExperimentConfig, generations: int = 3, seconds: float = 2.0) -> tuple[dict[str, Any], str]:
     """Measure (see the module docstring); return (figures, printable table)."""
     if generations < 2:
@@ -54,6 +83,13 @@ def run_sweep_bench(cfg: ExperimentConfig, generations: int = 3, seconds: float 
         for w in (1, 2):
             rows.append(_measure(cfg, w, Path(tmp) / f"w{w}"))
             print(f"bench sweep: {w} worker(s): {rows[-1]['candidates_per_hour']:.0f} candidates/h", file=sys.stderr)
+        from coevo.search import cluster
+
+        cluster.start(None, 1)
+        try:
+            put = broadcast_cost(cfg)
+        finally:
+            cluster.stop()
     ceiling = raw[2] / raw[1]
     speedup = rows[1]["candidates_per_hour"] / rows[0]["candidates_per_hour"]
     machine = f"{platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.system()}"
@@ -66,6 +102,7 @@ def run_sweep_bench(cfg: ExperimentConfig, generations: int = 3, seconds: float 
         "sweeps": rows,
         "worker_speedup": speedup,
         "scaling_efficiency": speedup / ceiling,
+        "broadcast": put,
     }
     lines = [
         f"coevo bench sweep — {cfg.terrain}, {machine}, population {cfg.sweep.population}, "
@@ -81,6 +118,10 @@ def run_sweep_bench(cfg: ExperimentConfig, generations: int = 3, seconds: float 
     lines.append(
         f"2 workers / 1 worker: ×{speedup:.2f}; scaling efficiency (over raw's ×{ceiling:.2f}): {speedup / ceiling:.2f}"
     )
+    lines += [
+        f"broadcast per generation, {k} optimiser: {v['mb']:.2f} MB, ray.put {v['put_ms']:.1f} ms"
+        for k, v in put.items()
+    ]
     return figures, "\n".join(lines)
 
 

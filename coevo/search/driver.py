@@ -99,7 +99,19 @@ def _controller(
         torch.manual_seed(sw.seed)
         actor, critic = build_models(cfg)
         return cfg, to_numpy(actor, critic), "random"
-    data = checkpoint.read(path)
+    return controller_weights(cfg, path)
+
+
+def controller_weights(cfg: ExperimentConfig, path: str | Path) -> tuple[ExperimentConfig, Weights, str]:
+    """A checkpoint's controller as worker weights (with its Adam moments when the sweep carries them).
+
+    Returns ``cfg`` with the controller's networks (the workers build those), the weights, and the checkpoint's
+    path. ``path`` may name a shipped controller. Another observation layout, or networks that do not load, are a
+    :class:`~coevo.rl.checkpoint.CheckpointError`.
+    """
+    from coevo.rl.shipped import resolve_controller
+
+    data = checkpoint.read(resolve_controller(path))
     meta = data["coevo"]["meta"]
     ours = run_meta(cfg, design_space(cfg))
     if meta.get("obs_layout") != ours["obs_layout"]:
@@ -119,15 +131,24 @@ def _controller(
     return cfg, weights, data["path"]
 
 
-def _start_z(cfg: ExperimentConfig, space: DesignSpace) -> np.ndarray:
+def _start_z(cfg: ExperimentConfig, space: DesignSpace, controller_from: str) -> np.ndarray:
+    """CMA-ES's initial mean: ``sweep.start``; unset, the body the shared controller was trained on.
+
+    That is its design policy's mean when it has one over this space (a controller trained by SDE walks on the
+    bodies its design policy chose, not necessarily on z = 0), else z = 0, the unmodified body.
+    """
+    from coevo.rl.evaluate import load_controller
+
     start = cfg.sweep.start
     if start is None:
+        if space.dim and controller_from != "random":
+            ctl = load_controller(controller_from)
+            if ctl.design_policy is not None and ctl.space.describe() == space.describe():
+                return np.clip(ctl.default_z(), space.lower, space.upper)
         return np.zeros(space.dim)
     if Path(start).suffix == ".json":
         z = latent_from_file(start, space)
     else:
-        from coevo.rl.evaluate import load_controller
-
         ctl = load_controller(start)
         if ctl.space.describe() != space.describe():
             raise checkpoint.CheckpointError(f"sweep.start {start}: its design policy searched another design space")
@@ -268,7 +289,7 @@ def sweep(
     cfg, weights, controller_from = _controller(cfg, run_dir, stream)
     meta = run_meta(cfg, space)
     if state is None:
-        state = _State(0, _cma(space, _start_z(cfg, space), cfg), weights, 0, 0.0, None)
+        state = _State(0, _cma(space, _start_z(cfg, space, controller_from), cfg), weights, 0, 0.0, None)
     sw = cfg.sweep
     fixed_cols = {"experiment": sw.experiment or f"sweep-{method}", "run_id": run_dir.name, "method": method,
                   "terrain": cfg.terrain, "seed": sw.seed, "code_version": code_version(),

@@ -195,6 +195,11 @@ class CandidateWorker:
                 std.requires_grad_(learns_std)
         return total * self.env.num_envs * self.cfg.train.steps_per_env
 
+    def close(self) -> None:
+        """Stop the envs' thread pools (a worker run in this process, as ``coevo final`` does)."""
+        self.env.close()
+        self.eval_env.close()
+
     def pid(self) -> int:
         """The worker's process id (tests kill it)."""
         return os.getpid()

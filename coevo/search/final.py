@@ -1,0 +1,137 @@
+"""``coevo final``: the last step of a comparison of design searches, the same for every entrant.
+
+An entrant is whatever found a body: a sweep (its best design), a ``coevo train`` run or checkpoint (its design
+policy's mean), a design JSON, or ``unmodified`` (the fixed body, no search). Its final body gets the same fresh
+fine-tuning budget from the same start controller, then deterministic evaluation episodes, so entrants are
+compared on their bodies and not on the controllers their searches happened to end with. It is the sweep worker's
+own step (:class:`~coevo.search.worker.CandidateWorker`: evaluate, fine-tune on the body, evaluate), run in this
+process with a budget of its own. One row goes to the ``finals`` table of the output folder, named for the entrant
+and seed, so a rerun replaces it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coevo.config import ConfigError, load_config, to_dict
+from coevo.experiment import ExperimentConfig, method_name, upgrade_stored
+from coevo.location import Location
+from coevo.morphology.spaces import DesignConfig, DesignSpace, latent_from_file
+from coevo.results.store import write_part
+from coevo.rl.shipped import fitting_controller
+from coevo.rl.train import code_version, config_hash, design_space, run_meta, with_run_basis
+from coevo.search.driver import STATE, controller_weights
+from coevo.search.worker import CandidateWorker
+from coevo.sim.gait import METRICS as GAIT_METRICS
+
+UNMODIFIED = "unmodified"
+
+
+@dataclasses.dataclass(frozen=True)
+class Entrant:
+    """An entrant's final body: where it came from, its method, its design space and latent."""
+
+    source: str
+    kind: str  # sweep | train | design | unmodified
+    method: str
+    space: DesignSpace
+    z: np.ndarray
+
+
+def entrant(source: str, cfg: ExperimentConfig) -> Entrant:
+    """The final body ``source`` names (see the module docstring); a design JSON is read in ``cfg``'s space."""
+    from coevo.rl.evaluate import load_controller
+
+    if source == UNMODIFIED:
+        fixed = dataclasses.replace(cfg, design=DesignConfig(space="fixed"))
+        return Entrant(source, "unmodified", "fixed", design_space(fixed), np.zeros(0))
+    path = Path(source)
+    if path.is_dir() and ((path / STATE).exists() or (path / "best_design.json").exists()):
+        if not (path / "best_design.json").exists():
+            raise ConfigError(f"{source}: a sweep without best_design.json (no generation completed)")
+        stored = load_config(ExperimentConfig, path / "config.yaml", migrate=upgrade_stored)
+        space = design_space(with_run_basis(stored, Location.of(path)))
+        return Entrant(source, "sweep", method_name(stored), space, latent_from_file(path / "best_design.json", space))
+    if path.suffix == ".json":
+        if not path.is_file():
+            raise ConfigError(f"design file not found: {source}")
+        space = design_space(cfg)
+        return Entrant(source, "design", method_name(cfg), space, latent_from_file(path, space))
+    ctl = load_controller(source)  # a train run or checkpoint (or a shipped controller's name)
+    if ctl.space.dim and ctl.design_policy is None:
+        raise ConfigError(f"{source}: a checkpoint without a design policy names no body (give its design JSON)")
+    return Entrant(source, "train", method_name(ctl.cfg), ctl.space, ctl.default_z())
+
+
+def final(
+    cfg: ExperimentConfig,
+    source: str,
+    out: str | Path | Location,
+    iterations: int,
+    episodes: int = 8,
+    seed: int = 0,
+    label: str | None = None,
+    controller: str | None = None,
+) -> dict[str, Any]:
+    """Fine-tune the start controller on ``source``'s final body for ``iterations``, evaluate ``episodes``; record.
+
+    ``cfg`` is the comparison's config: its terrain, ``sim``/``task``/``train`` sections and the sweep's
+    fine-tuning levers (``sweep.worker_envs``, ``sweep.finetune_*``). The start controller is ``controller`` (a
+    checkpoint, run folder or shipped name), else ``sweep.controller``, else the shipped controller that fits
+    ``cfg``. Returns the row written to ``<out>/finals/``.
+    """
+    if iterations < 0:
+        raise ConfigError(f"--iterations must be >= 0, got {iterations}")
+    if episodes < 1:
+        raise ConfigError(f"--episodes must be >= 1, got {episodes}")
+    body = entrant(source, cfg)
+    start = controller or cfg.sweep.controller
+    if start is None:
+        shipped = fitting_controller(run_meta(cfg, design_space(cfg)))
+        if shipped is None:
+            raise ConfigError("no start controller: give --controller (a checkpoint, run folder or shipped name)")
+        start = str(shipped)
+    cfg, weights, start_path = controller_weights(cfg, start)
+    sw = dataclasses.replace(cfg.sweep, finetune_iterations=iterations, eval_episodes=episodes)
+    worker = CandidateWorker(to_dict(dataclasses.replace(cfg, sweep=sw)), 0, body.space)
+    try:
+        result = worker.evaluate_candidate(weights, body.z, seed, seed)
+    finally:
+        worker.close()
+    triads = result["triads"]
+    label = label or f"{body.kind}-{body.method}"
+    row = {
+        "experiment": "final", "run_id": label, "method": body.method, "terrain": cfg.terrain, "seed": seed,
+        "entrant": label, "source": body.source, "kind": body.kind, "controller": start_path,
+        "space": body.space.name, "z": np.asarray(body.z, dtype=float).tolist(),
+        "sigma": triads[:, 0].tolist(), "nu": triads[:, 1].tolist(), "kappa": triads[:, 2].tolist(),
+        "finetune_iterations": iterations, "episodes": episodes, "return_before": result["return_before"],
+        "return_mean": result["fitness"], "return_std": result["return_std"], "length_mean": result["length_mean"],
+        "fell_fraction": result["fell_fraction"], "diverged": result["diverged"], "env_steps": result["env_steps"],
+        "wall_s": result["wall_s"],
+        **{f"gait_{k}": (result.get("gait") or {}).get(k, math.nan) for k in GAIT_METRICS},
+        "code_version": code_version(), "config_hash": config_hash(cfg),
+    }  # fmt: skip
+    write_part(Location.of(out), "finals", f"{_slug(label)}-seed{seed}", [row])
+    return row
+
+
+def _slug(label: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "-" for c in label)
+
+
+def describe(row: dict[str, Any]) -> str:
+    """The row as the CLI prints it."""
+    return (
+        f"{row['entrant']} ({row['kind']}, {row['space']}) on {row['terrain']}, seed {row['seed']}: return "
+        f"{row['return_before']:.1f} before -> {row['return_mean']:.1f} ± {row['return_std']:.1f} after "
+        f"{row['finetune_iterations']} fine-tuning iterations, length {row['length_mean']:.0f}, fell "
+        f"{100 * row['fell_fraction']:.0f} %, {row['env_steps']:,} env steps\n"
+        + json.dumps({k: row[k] for k in ("controller", "source")})
+    )
