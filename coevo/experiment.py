@@ -13,7 +13,7 @@ from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
 from coevo.sim.batch import SimConfig
 from coevo.sim.task import TaskConfig
-from coevo.sim.terrain import TERRAINS
+from coevo.sim.terrain import TERRAINS, varies_per_reset
 
 if TYPE_CHECKING:  # the VecEnv pulls in torch and rsl-rl: only make_env needs it
     from coevo.sim.vecenv import MyoLegVecEnv
@@ -167,13 +167,18 @@ class SweepConfig:
     finetune_critic_iterations: int = option(
         0, "critic-only PPO iterations before the fine-tuning (the actor frozen; extra env steps)", ge=0
     )
-    finetune_noise_std: float | None = option(
-        None, "fixed exploration std during fine-tuning (gaussian distribution; null: the controller's own)", gt=0
+    finetune_std: Literal["learned", "frozen"] = option(
+        "learned", "the exploration noise while fine-tuning: learned on, or frozen at the controller's own values"
     )
     finetune_kl: float | None = option(
         None, "KL-bounded step: rsl-rl's adaptive schedule with this desired KL (null: a fixed rate)", gt=0
     )
-    eval_episodes: int = option(4, "deterministic evaluation episodes per candidate (seeds fixed per generation)", ge=1)
+    eval_episodes: int | None = option(
+        None,
+        "deterministic evaluation episodes per candidate, seeds fixed per generation (null: 1 where every episode is "
+        "the same — a fixed ground and start: walk, hilly, stair — else 8)",
+        ge=1,
+    )
     update: Literal["frozen", "best", "mean", "weighted", "checked"] = option(
         "best",
         "how the shared controller follows the fine-tuned ones after each generation (checked: the best candidate's "
@@ -198,6 +203,19 @@ class ExperimentConfig:
     task: TaskConfig = section(TaskConfig)
     train: TrainConfig = section(TrainConfig)
     sweep: SweepConfig = section(SweepConfig)
+
+
+def eval_episodes(cfg: ExperimentConfig) -> int:
+    """A sweep candidate's evaluation episodes: ``sweep.eval_episodes``, else as many as the terrain needs.
+
+    With a fixed ground and a fixed start (walk; hilly and stair unless ``task.random_terrain_scale``) a
+    deterministic policy runs the same episode whatever the seed: one is exact. Rough draws its ground per reset:
+    8 episodes bring the spread of the evaluation mean (105 for the shipped sde controller, over 12 seeds) well
+    below the spread of a generation's candidates (~250 on walk); 4 episodes spread 228 (README, the inner loop).
+    """
+    if cfg.sweep.eval_episodes is not None:
+        return cfg.sweep.eval_episodes
+    return 8 if varies_per_reset(cfg.terrain, not cfg.task.random_terrain_scale) else 1
 
 
 def method_name(cfg: ExperimentConfig) -> str:

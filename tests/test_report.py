@@ -18,6 +18,7 @@ from coevo.analysis.report import report
 from coevo.cli import main
 from coevo.errors import InputError
 from coevo.experiment import load
+from coevo.results import load as coevo_load
 from coevo.rl.train import train
 from coevo.search.driver import sweep
 
@@ -55,6 +56,13 @@ def test_a_report_has_every_figure_and_the_summary(runs, tmp_path):
     assert "| train | fixed | fixed | walk | 6 |" in md and "| sweep | sweep-sde | sde | walk | 2 |" in md
     # The sweep's 2-iteration pretraining is not averaged with the 6-iteration sde run.
     assert "| train | sde | sde | walk | 2 | 1 |" in md and "| train | sde | sde | walk | 6 | 1 |" in md
+    # The sweep's inner loop, from its own candidates: the mean gain of fine-tuning and the update rule.
+    import pandas as pd
+
+    inner = pd.read_csv(tmp_path / "report" / "inner_loop.csv")
+    cand = coevo_load(runs / "sweeps" / "debug", "candidates")
+    assert inner.gain_mean.tolist() == pytest.approx([round((cand.fitness - cand.return_before).mean(), 1)], abs=0.06)
+    assert inner.update_rule.tolist() == ["best"] and "## Sweeps: the inner loop" in md
     # What is there and complete is not reported missing.
     assert not [m for m in result["missing"] if "learning" in m or "basis" in m]
 

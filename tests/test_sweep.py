@@ -263,7 +263,7 @@ def test_a_worker_that_cannot_start_stops_the_sweep_with_its_error(small_basis_f
 
 
 LEVERS = ["sweep.finetune_optimizer=carried", "sweep.finetune_warmup=1", "sweep.finetune_critic_iterations=1",
-          "sweep.finetune_noise_std=0.3", "sweep.update=checked", "sweep.check_bodies=2"]  # fmt: skip
+          "sweep.finetune_std=frozen", "sweep.update=checked", "sweep.check_bodies=2"]  # fmt: skip
 
 
 def test_fine_tuning_levers_train_are_recorded_and_resume_to_the_same_rows(small_basis_file, tmp_path):
@@ -304,7 +304,7 @@ def test_fine_tuning_levers_train_are_recorded_and_resume_to_the_same_rows(small
     ("setting", "message"),
     [
         ("sweep.finetune_optimizer=kept", "finetune_optimizer"),
-        ("sweep.finetune_noise_std=0", "finetune_noise_std"),
+        ("sweep.finetune_std=fixed", "finetune_std"),
         ("sweep.update=trust", "sweep.update"),
         ("sweep.check_bodies=0", "check_bodies"),
         ("sweep.finetune_warmup=-1", "finetune_warmup"),
@@ -316,3 +316,24 @@ def test_a_bad_fine_tuning_lever_is_a_one_line_error(setting, message):
     with pytest.raises(ConfigError, match=message) as err:
         load("default", [setting])
     assert "\n" not in str(err.value)
+
+
+def test_a_candidate_is_evaluated_once_where_every_episode_is_the_same():
+    from coevo.experiment import eval_episodes
+    from coevo.rl.evaluate import evaluate, load_controller
+
+    assert eval_episodes(load("default", ["terrain=walk"])) == 1
+    assert eval_episodes(load("default", ["terrain=stair"])) == 1
+    assert eval_episodes(load("default", ["terrain=rough"])) == 8
+    assert eval_episodes(load("default", ["terrain=stair", "task.random_terrain_scale=true"])) == 8
+    assert eval_episodes(load("default", ["terrain=rough", "sweep.eval_episodes=3"])) == 3
+    # Why one is exact on walk and stair: a deterministic policy runs the same episode whatever the seed.
+    ctl = load_controller("sde")
+    triads = ctl.space.decode(ctl.default_z()).triads
+    for terrain in ("walk", "stair"):
+        many = evaluate(ctl, triads, terrain, episodes=3, seed=0)
+        assert np.ptp([e["return"] for e in many["per_episode"]]) < 1e-6 * abs(many["return_mean"])
+        # (to float precision: the policy runs batched over 3 envs or over 1)
+        assert evaluate(ctl, triads, terrain, episodes=1, seed=40)["return_mean"] == pytest.approx(many["return_mean"])
+    rough = evaluate(ctl, triads, "rough", episodes=3, seed=0)
+    assert len({e["return"] for e in rough["per_episode"]}) == 3

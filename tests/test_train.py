@@ -211,7 +211,8 @@ def test_design_update_moves_the_mean_towards_higher_return(small_basis_file, mu
 
     torch.manual_seed(0)
     space = make_space(tiny("default", small_basis_file).design, muscle_names)
-    cfg = DesignPolicyConfig(learning_rate=3e-2, min_episodes=8, distribution=distribution)
+    # (At 3e-2 the tanh policy overshoots into a wall, where tanh is flat and its samples stop carrying a signal.)
+    cfg = DesignPolicyConfig(learning_rate=1e-2, min_episodes=8, distribution=distribution)
     learner = DesignLearner(space, 403, 32, cfg)
     target = np.linspace(-0.4, 0.4, space.dim)
     ids = np.arange(32)
@@ -248,6 +249,11 @@ def test_the_tanh_design_policy_stays_inside_the_box_with_the_density_of_its_sam
     assert inner.sum() > 10
     got = policy.log_prob(torch.as_tensor(s0), u)
     assert torch.allclose(got[inner], ref.log_prob(z).sum(-1)[inner], atol=1e-3)
+    # init_std is in latent units at the start design, as for the clipped Gaussian: both explore the same bodies.
+    default = DesignLearner(space, 403, 512, DesignPolicyConfig(distribution="tanh"))
+    default.next_designs(np.arange(512), s0)
+    spread = default.policy.to_latent(torch.as_tensor(default._action)).std(0)
+    assert torch.allclose(spread, torch.full_like(spread, 0.3), rtol=0.2)
     # A wide clipped Gaussian puts a share of every coordinate on a wall.
     clipped = DesignLearner(space, 403, 512, DesignPolicyConfig(init_std=2.0, distribution="clipped"))
     clipped.next_designs(np.arange(512), s0)

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from coevo.analysis.inner_loop import inner_loop_summary
 from coevo.config import load_config
 from coevo.errors import InputError
 from coevo.experiment import ExperimentConfig, upgrade_stored
@@ -358,6 +359,10 @@ def report(
         for key, table in sec.tables.items():
             md += [f"## Study {sec.name}: {key.removeprefix('study ')}", "", _markdown(table), ""]
             table.to_csv(out / f"{_slug(key)}.csv", index=False)
+    inner = inner_loop_table(sweeps)
+    if not inner.empty:
+        md += ["## Sweeps: the inner loop", "", _markdown(inner), ""]
+        inner.to_csv(out / "inner_loop.csv", index=False)
     md += ["## By method", "", _markdown(aggregate), "", "## By run", "", _markdown(summary)]
     (out / "summary.md").write_text("\n".join(md) + "\n")
     page = _html(dirs, made, captions, aggregate, summary, gaits, missing, threshold, sections)
@@ -365,6 +370,21 @@ def report(
     return {"page": str(out / "index.html"), "figures": {k: str(v) for k, v in made.items()},
             "frames": {k: str(v["image"]) for k, v in gaits.items()}, "runs": len(runs), "missing": missing,
             "threshold": threshold}  # fmt: skip
+
+
+def inner_loop_table(sweeps: Sequence[Run]) -> pd.DataFrame:
+    """Per sweep: does fine-tuning help (mean gain, worst fifth, share improved), and does the controller collapse."""
+    rows = []
+    for r in sweeps:
+        if r.candidates is None or r.candidates.empty:
+            continue
+        s = inner_loop_summary(r.candidates, r.table)
+        rule = str(r.table.update_rule.iloc[-1])
+        rows.append({"sweep": r.label, "update_rule": rule, "generations": s["generations"],
+                     "gain_mean": round(s["gain_mean"], 1), "gain_worst_fifth": round(s["gain_min_part"], 1),
+                     "improved": round(s["improved"], 2), "collapse_ratio": round(s["collapse_ratio"], 2),
+                     "accepted": round(s["accepted"], 2)})  # fmt: skip
+    return pd.DataFrame(rows)
 
 
 def _markdown(df: pd.DataFrame) -> str:

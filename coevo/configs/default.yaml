@@ -105,9 +105,9 @@ sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fin
   finetune_optimizer: fresh  # fresh | carried: Adam's moments travel with the shared controller's weights
   finetune_warmup: 0   # iterations of linear learning-rate warm-up
   finetune_critic_iterations: 0  # critic-only iterations first (the actor frozen)
-  finetune_noise_std: null  # fixed exploration std while fine-tuning (null: the controller's own)
+  finetune_std: learned  # learned | frozen: the exploration noise while fine-tuning
   finetune_kl: null    # KL-bounded step: rsl-rl's adaptive schedule with this desired KL
-  eval_episodes: 4
+  eval_episodes: null   # null: 1 where every episode is the same (walk, hilly, stair), else 8 (rough)
   update: best         # frozen | best | mean | weighted | checked
   check_bodies: 3      # checked: the generation's best bodies the incumbent and the best candidate are compared on
   workers: 2

@@ -59,10 +59,15 @@ class DesignPolicy(nn.Module):
         self.register_buffer("lower", torch.as_tensor(lower, dtype=torch.float32))
         self.register_buffer("upper", torch.as_tensor(upper, dtype=torch.float32))
         nn.init.zeros_(self.mlp[-1].weight)
+        u0 = self.to_action(torch.zeros(dim)) if self.squashed else torch.zeros(dim)
         with torch.no_grad():
-            self.mlp[-1].bias.copy_(self.to_action(torch.zeros(dim)) if self.squashed else torch.zeros(dim))
-        self.log_std = nn.Parameter(torch.full((dim,), math.log(cfg.init_std)))
-        self.min_log_std = math.log(cfg.min_std)
+            self.mlp[-1].bias.copy_(u0)
+        # init_std and min_std are in latent units at the start design: tanh's slope there, h·(1 − tanh²(u0)),
+        # converts them to u, so both distributions start exploring the same bodies.
+        # (Derived, not stored: checkpoints keep the state dict they had.)
+        log_slope = torch.log(self.half * (1 - torch.tanh(u0) ** 2)) if self.squashed else torch.zeros(dim)
+        self.log_std = nn.Parameter(math.log(cfg.init_std) - log_slope)
+        self.min_log_std = math.log(cfg.min_std) - log_slope
 
     @property
     def centre(self) -> torch.Tensor:
@@ -89,7 +94,7 @@ class DesignPolicy(nn.Module):
     @property
     def std(self) -> torch.Tensor:
         """(dim,) current standard deviation."""
-        return self.log_std.clamp(min=self.min_log_std).exp()
+        return torch.maximum(self.log_std, self.min_log_std).exp()
 
     def mean(self, s0: torch.Tensor) -> torch.Tensor:
         """(B, dim) the Gaussian's mean over u."""
@@ -200,7 +205,7 @@ class DesignLearner:
             ratio = torch.exp(self.policy.log_prob(s0, u) - old)
             clipped = ratio.clamp(1 - self.cfg.clip, 1 + self.cfg.clip)
             surrogate = -torch.min(ratio * adv, clipped * adv).mean()
-            entropy = 0.5 + 0.5 * math.log(2 * math.pi) + self.policy.log_std.clamp(min=self.policy.min_log_std)
+            entropy = 0.5 + 0.5 * math.log(2 * math.pi) + torch.maximum(self.policy.log_std, self.policy.min_log_std)
             loss = surrogate - self.cfg.entropy_coef * entropy.sum()
             self.optimizer.zero_grad()
             loss.backward()

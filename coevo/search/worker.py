@@ -4,8 +4,8 @@ Plain Python (the driver wraps it as a Ray actor): nothing is rebuilt per candid
 candidate arrives as a latent z and the shared controller as numpy arrays (with its Adam moments when
 ``sweep.finetune_optimizer`` is ``carried``). Every candidate of a generation starts from the same weights, optimiser
 state and learning rate, so they stay comparable. The fine-tuning levers (README, "Sweep: the inner loop"): a
-learning rate (``finetune_lr``) with an optional linear warm-up, critic-only iterations first, a fixed exploration
-noise, a KL-adapted step. Evaluation is :func:`coevo.rl.evaluate.evaluate` on an env kept for it, with the
+learning rate (``finetune_lr``) with an optional linear warm-up, critic-only iterations first, the exploration
+noise frozen, a KL-adapted step. Evaluation is :func:`coevo.rl.evaluate.evaluate` on an env kept for it, with the
 generation's seeds.
 """
 
@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from coevo.config import from_dict
-from coevo.experiment import ExperimentConfig, make_env
+from coevo.experiment import ExperimentConfig, eval_episodes, make_env
 from coevo.morphology.spaces import DesignConfig, DesignSpace
 from coevo.rl.evaluate import Controller, evaluate
 from coevo.rl.runner import Runner
@@ -102,10 +102,9 @@ class CandidateWorker:
         # The body is fixed per candidate, so the runner's algorithm carries no design policy.
         fixed = dataclasses.replace(self.cfg, design=DesignConfig(space="fixed"))
         self.runner = Runner(self.env, runner_config(fixed, {}), None, lambda _: None)
-        self.eval_env = MyoLegVecEnv(base.terrain, SimConfig(num_envs=sw.eval_episodes, threads=threads), base.task)
+        self.episodes = eval_episodes(base)
+        self.eval_env = MyoLegVecEnv(base.terrain, SimConfig(num_envs=self.episodes, threads=threads), base.task)
         self.controller = Controller(self.runner.alg.actor, base, self.space, None, "shared", 0)
-        if sw.finetune_noise_std is not None and not hasattr(self.runner.alg.actor.distribution, "std_param"):
-            raise ValueError("sweep.finetune_noise_std needs a Gaussian action distribution with a learned std")
 
     def evaluate_candidate(self, weights: Weights, z: np.ndarray, eval_seed: int, seed: int) -> dict[str, Any]:
         """Load the shared weights, evaluate, fine-tune on the body of ``z``, evaluate again; return the figures.
@@ -121,15 +120,13 @@ class CandidateWorker:
         load_moments(alg.optimizer, weights.get("optimizer") if sw.finetune_optimizer == "carried" else None)
         decoded = self.space.decode(np.asarray(z, dtype=float))
         before = evaluate(
-            self.controller, decoded.triads, self.cfg.terrain, sw.eval_episodes, eval_seed, env=self.eval_env
+            self.controller, decoded.triads, self.cfg.terrain, self.episodes, eval_seed, env=self.eval_env
         )
         diverged0, steps = self.env.diverged_total, 0
         if sw.finetune_iterations:
             self.env.set_designs(decoded.triads, now=True)
             steps += self._finetune()
-        after = evaluate(
-            self.controller, decoded.triads, self.cfg.terrain, sw.eval_episodes, eval_seed, env=self.eval_env
-        )
+        after = evaluate(self.controller, decoded.triads, self.cfg.terrain, self.episodes, eval_seed, env=self.eval_env)
         steps += int(sum(e["length"] for e in before["per_episode"] + after["per_episode"]))
         diverged = self.env.diverged_total - diverged0 + before["diverged"] + after["diverged"]
         return {
@@ -153,10 +150,7 @@ class CandidateWorker:
         """Evaluate ``weights`` as they are (no fine-tuning) on the body of ``z``: the update rule's check."""
         load_numpy(self.runner.alg.actor, self.runner.alg.critic, weights)
         decoded = self.space.decode(np.asarray(z, dtype=float))
-        sw = self.cfg.sweep
-        out = evaluate(
-            self.controller, decoded.triads, self.cfg.terrain, sw.eval_episodes, eval_seed, env=self.eval_env
-        )
+        out = evaluate(self.controller, decoded.triads, self.cfg.terrain, self.episodes, eval_seed, env=self.eval_env)
         return {"return_mean": out["return_mean"], "env_steps": int(sum(e["length"] for e in out["per_episode"]))}
 
     def shared_state(self) -> Weights:
@@ -170,19 +164,17 @@ class CandidateWorker:
     def _finetune(self) -> int:
         """The candidate's PPO iterations with the sweep's levers; returns the env steps they took."""
         alg, sw = self.runner.alg, self.cfg.sweep
-        std = getattr(alg.actor.distribution, "std_param", None)
-        learns_std = std is not None and std.requires_grad
-        if sw.finetune_noise_std is not None and std is not None:
-            with torch.no_grad():
-                std.fill_(sw.finetune_noise_std)
+        # The noise parameters of any distribution (a Gaussian's std, a correlated one's scales): not the mean head.
+        noise = [p for n, p in alg.actor.distribution.named_parameters() if "std" in n or "scale" in n]
+        learns = [p.requires_grad for p in noise]
         total = sw.finetune_critic_iterations + sw.finetune_iterations
         alg.train_mode()
         try:
             for it in range(total):
                 actor_its = it - sw.finetune_critic_iterations  # < 0: a critic-only iteration
                 alg.actor.requires_grad_(actor_its >= 0)
-                if std is not None and sw.finetune_noise_std is not None:
-                    std.requires_grad_(False)
+                for p, learned in zip(noise, learns, strict=True):
+                    p.requires_grad_(learned and actor_its >= 0 and sw.finetune_std == "learned")
                 if it == 0 or sw.finetune_warmup:  # the KL-adapted step keeps its own rate after the start
                     ramp = min(1.0, (max(actor_its, 0) + 1) / (sw.finetune_warmup + 1))
                     alg.learning_rate = sw.finetune_lr * ramp
@@ -191,8 +183,8 @@ class CandidateWorker:
                 self.runner.learn(1)
         finally:
             alg.actor.requires_grad_(True)
-            if std is not None:
-                std.requires_grad_(learns_std)
+            for p, learned in zip(noise, learns, strict=True):
+                p.requires_grad_(learned)
         return total * self.env.num_envs * self.cfg.train.steps_per_env
 
     def close(self) -> None:
