@@ -159,13 +159,13 @@ class SweepConfig:
         300, "without a controller: coevo train iterations of this config first (0: random weights)", ge=0
     )
     finetune_iterations: int = option(5, "PPO iterations each candidate fine-tunes the shared controller", ge=0)
-    finetune_lr: float = option(3e-4, "learning rate of the fine-tuning (the same for every candidate)", gt=0)
+    finetune_lr: float = option(1e-4, "learning rate of the fine-tuning (the same for every candidate)", gt=0)
     finetune_optimizer: Literal["fresh", "carried"] = option(
-        "fresh", "Adam's moments: fresh per candidate, or carried with the shared controller's weights"
+        "carried", "Adam's moments: fresh per candidate, or carried with the shared controller's weights"
     )
     finetune_warmup: int = option(0, "iterations over which the learning rate rises linearly to finetune_lr", ge=0)
     finetune_critic_iterations: int = option(
-        0, "critic-only PPO iterations before the fine-tuning (the actor frozen; extra env steps)", ge=0
+        2, "critic-only PPO iterations before the fine-tuning (the actor frozen; extra env steps)", ge=0
     )
     finetune_std: Literal["learned", "frozen"] = option(
         "learned", "the exploration noise while fine-tuning: learned on, or frozen at the controller's own values"

@@ -101,10 +101,10 @@ sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fin
   controller: null     # shared controller: a coevo train checkpoint or run folder (null: the shipped one if it fits)
   pretrain_iterations: 300  # without a controller: train this config first for this many iterations (0: random)
   finetune_iterations: 5
-  finetune_lr: 0.0003  # the same for every candidate of a generation (README: Sweep inner loop)
-  finetune_optimizer: fresh  # fresh | carried: Adam's moments travel with the shared controller's weights
+  finetune_lr: 0.0001  # the same for every candidate of a generation (README: Sweep inner loop)
+  finetune_optimizer: carried  # fresh | carried: Adam's moments travel with the shared controller's weights
   finetune_warmup: 0   # iterations of linear learning-rate warm-up
-  finetune_critic_iterations: 0  # critic-only iterations first (the actor frozen)
+  finetune_critic_iterations: 2  # critic-only iterations first (the actor frozen)
   finetune_std: learned  # learned | frozen: the exploration noise while fine-tuning
   finetune_kl: null    # KL-bounded step: rsl-rl's adaptive schedule with this desired KL
   eval_episodes: null   # null: 1 where every episode is the same (walk, hilly, stair), else 8 (rough)

@@ -35,6 +35,9 @@ _IDENTITY = [("experiment", pa.string()), ("run_id", pa.string()), ("method", pa
 _PROVENANCE = [("code_version", pa.string()), ("config_hash", pa.string())]
 _F, _I, _S, _LIST = pa.float64(), pa.int64(), pa.string(), pa.list_(pa.float64())
 _GAIT = [(f"gait_{m}", _F) for m in GAIT_METRICS]
+#: What a fine-tuned candidate's (or an entrant's final body's) evaluation measured, beside its return.
+_OUTCOME = [("return_std", _F), ("length_mean", _F), ("fell_fraction", _F), ("diverged", _I), ("env_steps", _I),
+            ("wall_s", _F)]  # fmt: skip
 #: What a generation's fine-tuning and the update rule's check measured (generations, version 2).
 _UPDATE = [("finetune_gain", _F), ("accepted", pa.bool_()), ("check_incumbent", _F), ("check_candidate", _F)]
 
@@ -95,12 +98,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("clip_l1", _F),
             ("fitness", _F),
             ("return_before", _F),
-            ("return_std", _F),
-            ("length_mean", _F),
-            ("fell_fraction", _F),
-            ("diverged", _I),
-            ("env_steps", _I),
-            ("wall_s", _F),
+            *_OUTCOME,
             ("node", _S),
             ("worker", _I),
             *_GAIT,
@@ -156,12 +154,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("episodes", _I),
             ("return_before", _F),
             ("return_mean", _F),
-            ("return_std", _F),
-            ("length_mean", _F),
-            ("fell_fraction", _F),
-            ("diverged", _I),
-            ("env_steps", _I),
-            ("wall_s", _F),
+            *_OUTCOME,
             *_GAIT,
         ),  # fmt: skip
     ),
