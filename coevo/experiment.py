@@ -84,8 +84,8 @@ class SymmetryConfig:
 class DesignPolicyConfig:
     """The design policy π_θ(z | s0): a Gaussian over the latent, one decision per episode (see README)."""
 
-    distribution: Literal["clipped", "tanh"] = option(
-        "clipped", "how a Gaussian sample reaches the latent box: tanh-squashed onto it, or clipped at its walls"
+    distribution: Literal["tanh", "clipped"] = option(
+        "tanh", "how a Gaussian sample reaches the latent box: tanh-squashed onto it, or clipped at its walls"
     )
     hidden: tuple[int, ...] = option((64, 64), "hidden layer sizes of the mean MLP", ge=1)
     init_std: float = option(0.3, "initial std of every latent coordinate (of u, before the tanh)", gt=0)

@@ -78,7 +78,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     augmentation: false  # mirrored copies of every mini-batch (doubles the update)
     mirror_loss: 0.0   # weight of the mirror loss (0 = off)
   design_policy:       # pi_theta(z | s0), one decision per episode
-    distribution: clipped  # clipped | tanh: how a Gaussian sample reaches the latent box (README: design policy)
+    distribution: tanh   # tanh | clipped: how a Gaussian sample reaches the latent box (README: Training)
     hidden: [64, 64]
     init_std: 0.3      # latent units; see README for why
     min_std: 0.02

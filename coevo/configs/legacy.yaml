@@ -19,3 +19,5 @@ train:
   symmetry:
     augmentation: false
     mirror_loss: 0.0
+  design_policy:
+    distribution: clipped  # the design policy before its tanh squash

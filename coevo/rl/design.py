@@ -3,13 +3,14 @@
 One decision per episode: at each env's reset the policy samples u from a Gaussian whose mean is a small MLP of s0
 and whose log-std is a learned vector, and maps it into the design space's latent box (``distribution``):
 
-- ``tanh``: z = c + h·tanh(u) with c, h the box's centre and half-widths, a bijection onto the open
+- ``tanh`` (the default): z = c + h·tanh(u) with c, h the box's centre and half-widths, a bijection onto the open
   box; the log-probability is the Gaussian's at u minus log|dz/du| (the term cancels in PPO's ratio, the stored
   action being u). Every sample is a distinct body, and the gradient at a wall is that of a real density. The
   mean's bias starts at atanh(−c/h), so the first designs are centred on z = 0, the unmodified body.
-- ``clipped`` (the default, and what coevo always did): z = u clipped into the box, the log-probability taken
-  as the density at the clipped z. Once the mean nears a wall most samples clip to the same body, and the
-  density at the wall biases the gradient; ``design_latent_clipped`` in the training table says how often that happens.
+- ``clipped`` (what coevo did before; checkpoints made then load as it): z = u clipped into the box, the
+  log-probability taken as the density at the clipped z. Once the mean nears a wall most samples clip to the
+  same body, and the density at the wall biases the gradient; ``design_latent_clipped`` in the training table
+  says how often that happens.
 
 The space decodes z into the body (clipping Θ into the box); the env carries it for the whole episode.
 
