@@ -180,11 +180,13 @@ class SweepConfig:
         ge=1,
     )
     update: Literal["frozen", "best", "mean", "weighted", "checked"] = option(
-        "best",
+        "checked",
         "how the shared controller follows the fine-tuned ones after each generation (checked: the best candidate's "
         "weights only if they beat the incumbent over the generation's check_bodies best bodies)",
     )
-    check_bodies: int = option(3, "update checked: the generation's best bodies both controllers are compared on", ge=1)
+    check_bodies: int | None = option(
+        None, "update checked: the generation's best bodies both controllers are compared on (null: all of them)", ge=1
+    )
     workers: int = option(2, "Ray actors living for the whole sweep", ge=1)
     worker_cpus: int = option(1, "CPUs each worker takes (its sim threads and torch threads)", ge=1)
     worker_envs: int = option(16, "envs of each worker's VecEnv during fine-tuning", ge=1)

@@ -62,7 +62,7 @@ def test_a_report_has_every_figure_and_the_summary(runs, tmp_path):
     inner = pd.read_csv(tmp_path / "report" / "inner_loop.csv")
     cand = coevo_load(runs / "sweeps" / "debug", "candidates")
     assert inner.gain_mean.tolist() == pytest.approx([round((cand.fitness - cand.return_before).mean(), 1)], abs=0.06)
-    assert inner.update_rule.tolist() == ["best"] and "## Sweeps: the inner loop" in md
+    assert inner.update_rule.tolist() == ["checked"] and "## Sweeps: the inner loop" in md
     # What is there and complete is not reported missing.
     assert not [m for m in result["missing"] if "learning" in m or "basis" in m]
 

@@ -108,8 +108,8 @@ sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fin
   finetune_std: learned  # learned | frozen: the exploration noise while fine-tuning
   finetune_kl: null    # KL-bounded step: rsl-rl's adaptive schedule with this desired KL
   eval_episodes: null   # null: 1 where every episode is the same (walk, hilly, stair), else 8 (rough)
-  update: best         # frozen | best | mean | weighted | checked
-  check_bodies: 3      # checked: the generation's best bodies the incumbent and the best candidate are compared on
+  update: checked      # frozen | best | mean | weighted | checked (README: the sweep's inner loop)
+  check_bodies: null   # checked: the generation's best bodies the incumbent and the best candidate are compared on (null: all)
   workers: 2
   worker_cpus: 1
   worker_envs: 16

@@ -401,7 +401,7 @@ def _finetune_gain(done: dict[int, dict[str, Any]]) -> float:
 
 
 def _checked(
-    done: dict[int, dict[str, Any]], zs: np.ndarray, eval_seed: int, workers: list, bodies: int, attempts: int
+    done: dict[int, dict[str, Any]], zs: np.ndarray, eval_seed: int, workers: list, bodies: int | None, attempts: int
 ) -> tuple[dict[str, Any], int, bool]:
     """Update rule ``checked``: whether the best candidate's weights beat the incumbent on the best bodies.
 
@@ -413,7 +413,7 @@ def _checked(
     import ray
 
     good = sorted((i for i in done if done[i]["status"] != "failed"), key=lambda i: -done[i]["fitness"])
-    best, others = good[0], good[1:bodies]
+    best, others = good[0], good[1:bodies]  # bodies None: every body of the generation
     ref = ray.put(done[best]["weights"])
     got = dispatch(others, lambda e, worker, _: worker.check.remote(ref, zs[e], eval_seed), attempts, slots=workers,
                    ping=lambda w: w.pid.remote(), label="sweep worker")  # fmt: skip
