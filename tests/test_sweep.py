@@ -277,6 +277,8 @@ def test_fine_tuning_levers_train_are_recorded_and_resume_to_the_same_rows(small
     assert (cand.env_steps >= 2 * 2 * 8 + 2 * 2).all()
     gens = load_table(whole, "generations")
     assert gens.accepted.notna().all() and np.isfinite(gens.check_incumbent).all()
+    # Whether or not a generation's check adopted its best candidate, the best design is the best fitness seen.
+    assert json.loads((whole / "best_design.json").read_text())["fitness"] == pytest.approx(cand.fitness.max())
     for _, row in gens.iterrows():  # the check compared the incumbent and the best candidate on the 2 best bodies
         elite = cand[cand.generation == row.generation].nlargest(2, "fitness")
         assert row.check_incumbent == pytest.approx(elite.return_before.mean())

@@ -330,9 +330,9 @@ def sweep(
                 check, check_steps, interrupted = _checked(done, zs, eval_seed, workers, sw.check_bodies, sw.attempts)
                 if interrupted:  # the generation is redone on resume, its candidate rows replaced
                     break
-                if not check["accepted"]:
-                    ok = []  # the incumbent stays
-            state.weights = _update(sw.update, state.weights, ok)
+            # A rejected check keeps the incumbent; the generation's best design is tracked all the same.
+            adopted = ok if check["accepted"] is not False else []
+            state.weights = _update(sw.update, state.weights, adopted)
             gen_steps = sum(done[i].get("env_steps", 0) for i in done) + check_steps
             state.env_steps += gen_steps
             state.wall_s += time.perf_counter() - gen_start
