@@ -64,7 +64,7 @@ def broadcast_cost(cfg: ExperimentConfig, repeats: int = 20) -> dict[str, dict[s
     opt.step()
     plain = to_numpy(actor, critic)
     out = {}
-    for name, weights in (("fresh", plain), ("carried", {**plain, "optimizer": moments(opt)})):
+    for name, weights in (("fresh", plain), ("carried", {**plain, "optimizer": moments(opt.state_dict())})):
         start = time.perf_counter()
         for _ in range(repeats):
             ray.put(weights)

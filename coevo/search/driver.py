@@ -52,7 +52,7 @@ from coevo.rl.train import (
 )
 from coevo.search import cluster
 from coevo.search.dispatch import dispatch
-from coevo.search.worker import CandidateWorker, Weights, checkpoint_moments, to_numpy, to_tensors
+from coevo.search.worker import CandidateWorker, Weights, moments, to_numpy, to_tensors
 from coevo.sim.gait import METRICS as GAIT_METRICS
 
 STATE = "sweep_state.pt"
@@ -127,7 +127,7 @@ def controller_weights(cfg: ExperimentConfig, path: str | Path) -> tuple[Experim
         raise checkpoint.CheckpointError(f"{data['path']}: its networks do not load ({err})") from None
     weights = to_numpy(actor, critic)
     if cfg.sweep.finetune_optimizer == "carried":
-        weights["optimizer"] = checkpoint_moments(data)  # the moments its training ended with
+        weights["optimizer"] = moments(data.get("optimizer_state_dict") or {})  # those its training ended with
     return cfg, weights, data["path"]
 
 

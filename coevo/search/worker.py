@@ -48,13 +48,14 @@ def load_numpy(actor: torch.nn.Module, critic: torch.nn.Module, weights: Weights
         m.load_state_dict(to_tensors(weights[name]))
 
 
-def moments(optimizer: torch.optim.Optimizer) -> dict[str, np.ndarray]:
-    """Adam's per-parameter state as flat numpy arrays (``exp_avg.<i>``, ``exp_avg_sq.<i>``, ``step.<i>``).
+def moments(state_dict: dict[str, Any]) -> dict[str, np.ndarray]:
+    """An Adam state dict's per-parameter state as flat numpy arrays: ``exp_avg.<i>``, ``exp_avg_sq.<i>``, ``step.<i>``.
 
-    Flat and named like a state dict, so the sweep's update rules mix moments exactly as they mix weights.
+    An optimiser's own state dict, or the one a coevo checkpoint saved (empty when it has none). Flat and named
+    like a state dict, so the sweep's update rules mix moments exactly as they mix weights.
     """
     return {f"{key}.{i}": torch.as_tensor(v).detach().cpu().numpy().copy()
-            for i, state in optimizer.state_dict()["state"].items() for key, v in state.items()}  # fmt: skip
+            for i, state in state_dict.get("state", {}).items() for key, v in state.items()}  # fmt: skip
 
 
 def load_moments(optimizer: torch.optim.Optimizer, arrays: dict[str, np.ndarray] | None) -> None:
@@ -69,13 +70,6 @@ def load_moments(optimizer: torch.optim.Optimizer, arrays: dict[str, np.ndarray]
     sd = optimizer.state_dict()
     sd["state"] = state
     optimizer.load_state_dict(sd)
-
-
-def checkpoint_moments(data: dict[str, Any]) -> dict[str, np.ndarray]:
-    """The Adam moments a coevo checkpoint saved with its controller (empty when it has none)."""
-    opt = data.get("optimizer_state_dict") or {}
-    return {f"{key}.{i}": torch.as_tensor(v).numpy().copy()
-            for i, state in opt.get("state", {}).items() for key, v in state.items()}  # fmt: skip
 
 
 class CandidateWorker:
@@ -119,15 +113,13 @@ class CandidateWorker:
         load_numpy(alg.actor, alg.critic, weights)
         load_moments(alg.optimizer, weights.get("optimizer") if sw.finetune_optimizer == "carried" else None)
         decoded = self.space.decode(np.asarray(z, dtype=float))
-        before = evaluate(
-            self.controller, decoded.triads, self.cfg.terrain, self.episodes, eval_seed, env=self.eval_env
-        )
+        before = self._evaluate(decoded.triads, eval_seed)
         diverged0, steps = self.env.diverged_total, 0
         if sw.finetune_iterations:
             self.env.set_designs(decoded.triads, now=True)
             steps += self._finetune()
-        after = evaluate(self.controller, decoded.triads, self.cfg.terrain, self.episodes, eval_seed, env=self.eval_env)
-        steps += int(sum(e["length"] for e in before["per_episode"] + after["per_episode"]))
+        after = self._evaluate(decoded.triads, eval_seed)
+        steps += before["env_steps"] + after["env_steps"]
         diverged = self.env.diverged_total - diverged0 + before["diverged"] + after["diverged"]
         return {
             "fitness": after["return_mean"],
@@ -150,15 +142,20 @@ class CandidateWorker:
         """Evaluate ``weights`` as they are (no fine-tuning) on the body of ``z``: the update rule's check."""
         load_numpy(self.runner.alg.actor, self.runner.alg.critic, weights)
         decoded = self.space.decode(np.asarray(z, dtype=float))
-        out = evaluate(self.controller, decoded.triads, self.cfg.terrain, self.episodes, eval_seed, env=self.eval_env)
-        return {"return_mean": out["return_mean"], "env_steps": int(sum(e["length"] for e in out["per_episode"]))}
+        out = self._evaluate(decoded.triads, eval_seed)
+        return {"return_mean": out["return_mean"], "env_steps": out["env_steps"]}
+
+    def _evaluate(self, triads: np.ndarray, eval_seed: int) -> dict[str, Any]:
+        """The generation's evaluation episodes on the kept env, with the env steps they took."""
+        out = evaluate(self.controller, triads, self.cfg.terrain, self.episodes, eval_seed, env=self.eval_env)
+        return {**out, "env_steps": int(sum(e["length"] for e in out["per_episode"]))}
 
     def shared_state(self) -> Weights:
         """The controller's weights, with its Adam moments when the sweep carries them."""
         alg = self.runner.alg
         out = to_numpy(alg.actor, alg.critic)
         if self.cfg.sweep.finetune_optimizer == "carried":
-            out["optimizer"] = moments(alg.optimizer)
+            out["optimizer"] = moments(alg.optimizer.state_dict())
         return out
 
     def _finetune(self) -> int:
