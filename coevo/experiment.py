@@ -118,6 +118,11 @@ class TrainConfig:
         1, "torch threads in the update (2 pays only with OMP_WAIT_POLICY=ACTIVE on a machine of its own)", ge=1
     )
     experiment: str | None = option(None, "results/<experiment>/<run>/ (default: the method name)")
+    init: str | None = option(
+        None,
+        "a new run starts from this controller (a checkpoint, run folder or shipped name): actor, critic, their "
+        "normalisers and optimiser, and the design policy; its iteration and env-step counters start at 0",
+    )
     network: NetworkConfig = section(NetworkConfig)
     ppo: PPOConfig = section(PPOConfig)
     symmetry: SymmetryConfig = section(SymmetryConfig)

@@ -238,8 +238,11 @@ def test_a_sweep_starts_from_a_train_runs_design_policy_mean(small_basis_file, t
     unset = load("default", [*TINY, f"design.basis={small_basis_file}"])
     np.testing.assert_allclose(_start_z(unset, space, run), z)
     assert not _start_z(unset, space, "random").any()  # random weights: the unmodified body
-    with pytest.raises(Exception, match="another design space"):
-        _start_z(load("direct", [*TINY, f"sweep.start={run}"]), design_space(load("direct")), "random")
+    # A direct sweep from it starts at the same body: the direct space holds every body exactly.
+    direct = design_space(load("direct"))
+    zd = _start_z(load("direct", [*TINY, f"sweep.start={run}"]), direct, "random")
+    np.testing.assert_allclose(direct.decode(zd).triads, space.decode(z).triads, atol=1e-9)
+    assert _start_z(load("fixed", [*TINY, f"sweep.start={run}"]), design_space(load("fixed")), run).shape == (0,)
 
 
 def test_a_worker_that_cannot_start_stops_the_sweep_with_its_error(small_basis_file, tmp_path):

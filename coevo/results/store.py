@@ -122,7 +122,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "runs": (
-        1,
+        2,
         _table(
             ("group", _S),
             ("cell", _S),
@@ -134,6 +134,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("env_steps", _I),
             ("budget", _I),
             ("final_return", _F),
+            ("final_body_return", _F),
             ("folder", _S),
             ("error", _S),
         ),  # fmt: skip
@@ -185,6 +186,7 @@ ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {
     ("training", 2): [("action_clipped", _F), ("loss_symmetry", _F)],
     ("training", 3): [("design_latent_clipped", _F)],
     ("generations", 2): _UPDATE,
+    ("runs", 2): [("final_body_return", _F)],
 }
 
 

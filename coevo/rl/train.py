@@ -363,6 +363,39 @@ def train(
     return result
 
 
+def start_from(runner: Runner, source: str, meta: dict[str, Any]) -> str:
+    """Load ``source``'s controller (``train.init``) into a new run's ``runner``; returns the checkpoint's path.
+
+    Everything learned comes over (actor, critic, normalisers, optimiser, design policy with its baseline and
+    buffer, the adaptive learning rate); what counts the run does not: iteration, env steps and wall time start at
+    0, and the RNG states stay the new run's own, so its seed still decides its noise. The checkpoint must be made
+    for this run's observation layout, design space and basis, with the same networks and design policy.
+    """
+    from coevo.rl.algorithm import _rng_state, _set_rng_state
+    from coevo.rl.shipped import resolve_controller
+
+    data = checkpoint.read(resolve_controller(source))
+    found = data["coevo"]["meta"]
+    checkpoint.check_compatible(found, meta, data["path"])
+    plain = json.loads(json.dumps([upgrade_stored(found["config"])["train"], meta["config"]["train"]]))
+    theirs, ours = plain  # tuples and lists alike
+    for key, fields in (("network", None), ("design_policy", ("distribution", "hidden"))):
+        a, b = theirs.get(key, {}), ours[key]
+        if fields is not None:
+            a, b = {f: a.get(f) for f in fields}, {f: b[f] for f in fields}
+        if a != b:
+            diff = next(f for f in b if a.get(f) != b[f])
+            raise ConfigError(
+                f"train.init {source}: the checkpoint's train.{key}.{diff} is {a.get(diff)!r}, this run's "
+                f"{b[diff]!r} (set --set train.{key}.{diff}=... to the checkpoint's)"
+            )
+    own = _rng_state(runner.env)
+    runner.alg.load(data, None, True)
+    runner.alg.env_steps, runner.alg.wall_s = 0, 0.0
+    _set_rng_state(runner.env, own)
+    return str(data["path"])
+
+
 def _train(
     cfg: ExperimentConfig,
     where: Location,
@@ -392,6 +425,8 @@ def _train(
     recorder = _Recorder(cfg, where.name, config_hash(stored_cfg), run_dir, writer, stream)
     runner = Runner(env, runner_config(cfg, meta), run_dir, recorder, on_save=on_save)
     start_it = 0
+    if not resume and cfg.train.init is not None:
+        start_from(runner, cfg.train.init, meta)
     if resume:
         runner.restore(saved)
         start_it = runner.current_learning_iteration

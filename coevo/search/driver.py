@@ -134,25 +134,28 @@ def controller_weights(cfg: ExperimentConfig, path: str | Path) -> tuple[Experim
 def _start_z(cfg: ExperimentConfig, space: DesignSpace, controller_from: str) -> np.ndarray:
     """CMA-ES's initial mean: ``sweep.start``; unset, the body the shared controller was trained on.
 
-    That is its design policy's mean when it has one over this space (a controller trained by SDE walks on the
-    bodies its design policy chose, not necessarily on z = 0), else z = 0, the unmodified body.
+    That is its design policy's mean when it has one (a controller trained by SDE walks on the bodies its design
+    policy chose, not necessarily on z = 0), else z = 0, the unmodified body. A design policy over another space
+    gives its body projected onto this one (:meth:`DesignSpace.encode`: exact for the direct space, which holds
+    every body).
     """
     from coevo.rl.evaluate import load_controller
 
     start = cfg.sweep.start
-    if start is None:
-        if space.dim and controller_from != "random":
-            ctl = load_controller(controller_from)
-            if ctl.design_policy is not None and ctl.space.describe() == space.describe():
-                return np.clip(ctl.default_z(), space.lower, space.upper)
+    if space.dim == 0:
+        return np.zeros(0)
+    if start is None and controller_from == "random":
         return np.zeros(space.dim)
-    if Path(start).suffix == ".json":
-        z = latent_from_file(start, space)
-    else:
-        ctl = load_controller(start)
-        if ctl.space.describe() != space.describe():
-            raise checkpoint.CheckpointError(f"sweep.start {start}: its design policy searched another design space")
-        z = ctl.default_z()
+    if start is not None and Path(start).suffix == ".json":
+        return np.clip(latent_from_file(start, space), space.lower, space.upper)
+    ctl = load_controller(start or controller_from)
+    if ctl.design_policy is None:
+        if start is not None:
+            raise checkpoint.CheckpointError(f"sweep.start {start}: a controller without a design policy names no body")
+        return np.zeros(space.dim)
+    z = ctl.default_z()
+    if ctl.space.describe() != space.describe():
+        z = space.encode(ctl.space.decode(z).triads)
     return np.clip(z, space.lower, space.upper)
 
 

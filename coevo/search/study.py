@@ -41,8 +41,10 @@ from coevo.results.store import write_part
 PLAN = "study-plan.json"
 PLAN_FORMAT = 1
 KINDS = ("train", "sweep")
-_STUDY_KEYS = {"name", "description", "base", "set", "kind", "budget", "attempts", "parallel", "grid", "grids", "runs"}
-_GRID_KEYS = {"name", "axes", "kind", "budget", "set"}
+_STUDY_KEYS = {"name", "description", "base", "set", "kind", "budget", "attempts", "parallel", "grid", "grids", "runs",
+               "final"}  # fmt: skip
+_FINAL_KEYS = {"iterations", "episodes", "controller"}
+_GRID_KEYS = {"name", "axes", "kind", "budget", "set", "prefix"}
 _ROW_KEYS = {"name", "design", "kind", "budget", "set"}
 
 
@@ -93,6 +95,39 @@ class StudyRun:
 
 
 @dataclasses.dataclass(frozen=True)
+class FinalStep:
+    """A study's ``final:`` step: each run's final body fine-tunes the same start controller, then is evaluated.
+
+    It is :func:`coevo.search.final.final` on the run's folder (a sweep's best design, a training run's design
+    policy mean, a fixed run's unmodified body), with the run's seed, into the study root's ``finals`` table.
+    """
+
+    iterations: int = 50
+    episodes: int = 8
+    controller: str | None = None  # a checkpoint, run folder or shipped name (None: sweep.controller, else shipped)
+
+
+def _final_step(value: Any, where: str) -> FinalStep | None:
+    if value is None:
+        return None
+    tree = _mapping(value, f"{where}: final")
+    _check_keys(tree, _FINAL_KEYS, f"{where}: final")
+    step = FinalStep(**tree)
+    for key, least in (("iterations", 0), ("episodes", 1)):
+        got = getattr(step, key)
+        if not isinstance(got, int) or isinstance(got, bool) or got < least:
+            raise ConfigError(f"{where}: final.{key} must be an integer >= {least}, got {got!r}")
+    if step.controller is not None:
+        from coevo.rl.shipped import resolve_controller
+
+        try:
+            resolve_controller(step.controller)
+        except InputError as err:
+            raise ConfigError(f"{where}: final.controller: {err}") from None
+    return step
+
+
+@dataclasses.dataclass(frozen=True)
 class Study:
     """A validated study: its name, attempts per run and runs in order."""
 
@@ -101,10 +136,12 @@ class Study:
     runs: tuple[StudyRun, ...]
     source: str  # the study file's text, kept in the root beside the plan
     parallel: int | None = None  # CPUs' worth of runs in flight at most (None: the cluster's CPUs now)
+    final: FinalStep | None = None  # every run's final body through `coevo final` once the run is complete
 
     def to_plan(self) -> dict[str, Any]:
         """The study as stored in its root (``study-plan.json``)."""
         return {"format": PLAN_FORMAT, "name": self.name, "attempts": self.attempts, "parallel": self.parallel,
+                "final": None if self.final is None else dataclasses.asdict(self.final),
                 "runs": [r.to_plan() for r in self.runs]}  # fmt: skip
 
 
@@ -180,7 +217,7 @@ def load_study(name_or_path: str | Path) -> Study:
         try:
             plan = json.loads(text)
             runs = tuple(_plan_runs(plan, Location.of(path)))
-            return Study(plan["name"], int(plan["attempts"]), runs, "", plan.get("parallel"))
+            return Study(plan["name"], int(plan["attempts"]), runs, "", plan.get("parallel"), _plan_final(plan))
         except (ValueError, KeyError, TypeError) as err:
             raise ConfigError(f"{path}: damaged study plan ({type(err).__name__}: {err})") from None
     try:
@@ -205,6 +242,7 @@ def load_study(name_or_path: str | Path) -> Study:
     parallel = tree.get("parallel")
     if parallel is not None and (not isinstance(parallel, int) or isinstance(parallel, bool) or parallel < 1):
         raise ConfigError(f"{where}: parallel must be an integer >= 1 (CPUs of runs in flight), got {parallel!r}")
+    final_step = _final_step(tree.get("final"), where)
     if "grid" in tree and "grids" in tree:
         raise ConfigError(f"{where}: give 'grid' (one) or 'grids' (a list), not both")
     grids = [{"name": "grid", "axes": tree["grid"]}] if "grid" in tree else tree.get("grids") or []
@@ -224,12 +262,13 @@ def load_study(name_or_path: str | Path) -> Study:
         axes = _mapping(grid.get("axes"), f"{gwhere}: axes")
         if not axes:
             raise ConfigError(f"{gwhere}: empty grid (no axes)")
+        prefix = _slug(grid.get("prefix", ""))  # two grids over the same cells (a train and a sweep grid) differ by it
         for key, values in axes.items():
             if not isinstance(values, list) or not values:
                 raise ConfigError(f"{gwhere}: axis {key!r} needs a non-empty list of values, got {values!r}")
         for combo in itertools.product(*axes.values()):
             cell = dict(zip(axes, combo, strict=True))
-            specs.append((cell_id(cell), group, cell, grid.get("kind"), grid.get("budget"),
+            specs.append((prefix + cell_id(cell), group, cell, grid.get("kind"), grid.get("budget"),
                           _mapping(grid.get("set"), f"{gwhere}: set")))  # fmt: skip
     for n, row in enumerate(rows):
         rwhere = f"{where}: run {n + 1}"
@@ -269,7 +308,7 @@ def load_study(name_or_path: str | Path) -> Study:
         except ConfigError as err:
             raise ConfigError(f"{cwhere}: {err}") from None
         runs.append(StudyRun(run_id, group, cell, kind, cfg))
-    return Study(name, attempts, tuple(runs), text, parallel)
+    return Study(name, attempts, tuple(runs), text, parallel, final_step)
 
 
 # -- the root: plan and runs table ------------------------------------------------------------------------------
@@ -278,6 +317,10 @@ def _plan_runs(plan: dict[str, Any], where: Location) -> list[StudyRun]:
         raise InputError(f"{where}: study plan format {plan.get('format')}, this coevo reads {PLAN_FORMAT}")
     return [StudyRun(r["run_id"], r["group"], r["cell"], r["kind"], from_dict(ExperimentConfig, r["config"]))
             for r in plan["runs"]]  # fmt: skip
+
+
+def _plan_final(plan: dict[str, Any]) -> FinalStep | None:
+    return None if plan.get("final") is None else FinalStep(**plan["final"])
 
 
 def read_plan(root: str | Path | Location) -> Study:
@@ -292,7 +335,7 @@ def read_plan(root: str | Path | Location) -> Study:
     except (ValueError, KeyError, TypeError) as err:
         raise InputError(f"{path}: damaged study plan ({type(err).__name__}: {err})") from None
     source = (root / "study.yaml").read_text() if (root / "study.yaml").is_file() else ""
-    return Study(plan["name"], int(plan["attempts"]), tuple(runs), source, plan.get("parallel"))
+    return Study(plan["name"], int(plan["attempts"]), tuple(runs), source, plan.get("parallel"), _plan_final(plan))
 
 
 def _merge_plan(study: Study, root: Location) -> Study:
@@ -332,6 +375,7 @@ def _row(study: Study, run: StudyRun, root: Location, status: str, **fields: Any
         "env_steps": int(fields.get("env_steps", 0)),
         "budget": run.budget,
         "final_return": fields.get("final_return", math.nan),
+        "final_body_return": fields.get("final_body_return", math.nan),
         "folder": str(root / run.run_id),
         "error": fields.get("error", ""),
         "code_version": code_version(),
@@ -348,11 +392,15 @@ def runs_table(root: str | Path | Location) -> Any:
 
 
 # -- one run, on a Ray worker -----------------------------------------------------------------------------------
-def execute(kind: str, cfg_tree: dict[str, Any], folder: str) -> dict[str, Any]:
+def execute(
+    kind: str, cfg_tree: dict[str, Any], folder: str, final_step: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """Run (or continue) one study run in ``folder`` (a path or URI); returns its figures.
 
     A training run with a checkpoint continues from it; one that has none (an attempt killed before its first
-    checkpoint) starts again, its partial rows dropped first. A sweep continues after its last generation.
+    checkpoint) starts again, its partial rows dropped first. A sweep continues after its last generation. With a
+    ``final_step`` (:class:`FinalStep` as a dict), the complete run's final body then goes through ``coevo final``
+    into the root's ``finals`` table (done again whole if an attempt died in it).
     """
     from coevo.rl.train import train
     from coevo.search.driver import STATE, sweep
@@ -373,6 +421,16 @@ def execute(kind: str, cfg_tree: dict[str, Any], folder: str) -> dict[str, Any]:
         result = sweep(cfg, where, resume=resume, stream=sys.stderr)
         best = result["best"] or {}
         figures = {"env_steps": result["env_steps"], "final_return": best.get("fitness", math.nan)}
+    if final_step is not None:
+        from coevo.search.final import final
+
+        step = FinalStep(**final_step)
+        if where.local is None:
+            raise InputError(f"{folder}: a study's final step reads its runs from a local or shared folder")
+        seed = cfg.train.seed if kind == "train" else cfg.sweep.seed
+        row = final(cfg, str(where.local), where.parent, step.iterations, step.episodes, seed=seed,
+                    label=where.name, controller=step.controller)  # fmt: skip
+        figures["final_body_return"] = row["return_mean"]
     return {**figures, "wall_s": time.perf_counter() - start, "node": _node()}
 
 
@@ -477,7 +535,8 @@ def run_study(
 
             def submit(run_id: str, _slot: Any, _attempt: int) -> Any:
                 run = by_id[run_id]
-                return task.options(num_cpus=run.cpus).remote(run.kind, to_dict(run.cfg), str(root / run_id))
+                step = None if study.final is None else dataclasses.asdict(study.final)
+                return task.options(num_cpus=run.cpus).remote(run.kind, to_dict(run.cfg), str(root / run_id), step)
 
             def capacity() -> int:
                 return study.parallel or int(ray.cluster_resources().get("CPU", 1))

@@ -1,0 +1,40 @@
+# Do the design searches find better bodies, at equal budgets? Four entrants, each given the same env steps from the
+# same walking controller (the shipped sde one, 3 M env steps of SDE on walk), on walk and stair, 3 seeds:
+#   sde-*        SDE's design policy: coevo train continues that controller and its design policy (train.init)
+#   cma-sde-*    CMA-ES over the spectral latent (coevo sweep, starting at the design policy's mean body)
+#   cma-direct-* CMA-ES over the 240 per-muscle parameters (starting at the same body, encoded exactly)
+#   cma-fixed-*  the unmodified body, the sweep's inner loop with no search (the same controller training)
+# Then every run's final body gets the same fresh fine-tuning from the same start controller and 8 evaluation
+# episodes (final:), into the root's finals table; coevo report ROOT compares them.
+# 24 runs, 7.2 M env steps (+ the finals): about 80 minutes on 2 cores. coevo study compare
+name: compare
+base: default
+set:
+  sim.threads: 1
+  train.learn_threads: 1
+  train.checkpoint_every: 25
+  sweep.controller: sde
+attempts: 2
+final:
+  iterations: 30
+  episodes: 8
+  controller: sde
+grids:
+  - name: sde
+    kind: train
+    budget: 300000
+    axes:
+      design: [sde]
+      terrain: [walk, stair]
+      train.seed: [0, 1, 2]
+    set:
+      train.init: sde  # the start controller's design policy was trained clipped: it continues as it was made
+      train.design_policy.distribution: clipped
+  - name: cma
+    kind: sweep
+    prefix: cma-
+    budget: 300000
+    axes:
+      design: [sde, direct, fixed]
+      terrain: [walk, stair]
+      sweep.seed: [0, 1, 2]
