@@ -148,3 +148,44 @@ def test_the_readme_pandas_session_runs_on_a_real_sweep(runs, tmp_path, monkeypa
     out = capsys.readouterr().out
     assert "fine-tuning adds" in out and "gait_speed" in out
     assert (tmp_path / "fitness.png").stat().st_size > 1000
+
+
+def test_the_comparison_tells_a_clear_difference_from_seed_noise():
+    import pandas as pd
+
+    from coevo.analysis import comparison
+
+    def rows(kind, method, returns, terrain="walk"):
+        return [{"kind": kind, "method": method, "terrain": terrain, "seed": s, "return_mean": r,
+                 "return_before": r - 5, "length_mean": 100.0, "fell_fraction": 1.0}
+                for s, r in enumerate(returns)]  # fmt: skip
+
+    finals = pd.DataFrame(
+        rows("train", "sde", [1500, 1510, 1490])
+        + rows("sweep", "sde", [1000, 1020, 990])
+        + rows("sweep", "direct", [1300, 900, 1700])  # spread over seeds as large as the differences
+        + rows("sweep", "fixed", [200, 210, 190])
+    )
+    bodies = comparison.final_bodies(finals).set_index("entrant")
+    assert list(bodies.index) == ["design policy", "CMA-ES spectral", "CMA-ES direct", "fixed body"]
+    assert bodies.loc["design policy", "return_mean"] == pytest.approx(1500)
+    assert bodies.loc["CMA-ES direct", "ci95"] > 10 * bodies.loc["design policy", "ci95"]
+    diffs = comparison.differences(finals).set_index(["a", "b"])
+    assert diffs.loc[("design policy", "CMA-ES spectral"), "beyond_seed_noise"]
+    assert diffs.loc[("design policy", "CMA-ES spectral"), "verdict"] == "design policy > CMA-ES spectral"
+    assert diffs.loc[("CMA-ES spectral", "fixed body"), "bootstrap_lo"] > 0
+    assert not diffs.loc[("design policy", "CMA-ES direct"), "beyond_seed_noise"]
+    assert not diffs.loc[("CMA-ES spectral", "CMA-ES direct"), "beyond_seed_noise"]
+    # Steps to threshold: the first env steps at which a run's running best reaches the level.
+    runs = pd.DataFrame([{"run_id": "a", "kind": "sweep", "method": "sde", "terrain": "walk", "seed": 0},
+                         {"run_id": "b", "kind": "sweep", "method": "sde", "terrain": "walk", "seed": 1}])  # fmt: skip
+
+    def gens(*fitness):
+        return pd.DataFrame({"generation": [0, 1, 2], "env_steps": [10, 20, 30], "mean_fitness": list(fitness)})
+
+    prog = comparison.progress(runs, {"a": gens(1.0, 5.0, 3.0), "b": gens(1.0, 2.0, 4.0)})
+    assert prog.loc[prog.run_id == "a", "best"].tolist() == [1.0, 5.0, 5.0]
+    assert comparison.thresholds(prog, (0.8,)) == {"walk": [4.0]}
+    steps = comparison.steps_to_threshold(prog, {"walk": [4.0, 4.5]}).set_index("level")
+    assert steps.loc[4.0, "reached"] == 2 and steps.loc[4.0, "median_env_steps"] == 25
+    assert steps.loc[4.5, "reached"] == 1 and steps.loc[4.5, "median_env_steps"] == 20

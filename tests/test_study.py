@@ -244,3 +244,70 @@ def test_ctrl_c_leaves_finished_runs_complete_and_the_rest_pending(tiny_study, t
     runs = load_table(root, "runs")
     assert set(runs.status) <= {"ok", "pending"} and (runs.status == "ok").sum() >= 1
     _every_iteration_once(root, runs.run_id[runs.status == "ok"])
+
+
+def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny_study, small_basis_file, tmp_path):
+    from coevo.analysis.report import report
+    from coevo.experiment import load
+    from coevo.rl.train import train
+
+    # The start controller every entrant shares (a tiny one made here).
+    ctl = tmp_path / "ctl"
+    train(load(str(tmp_path / "tiny.yaml"), ["train.iterations=2", "train.learn_threads=1"]), ctl)
+    study = {
+        "name": "cmp",
+        "base": "tiny.yaml",
+        "set": {"train.learn_threads": 1, "sweep.controller": str(ctl), "sweep.generations": 1},
+        "final": {"iterations": 1, "episodes": 2, "controller": str(ctl)},
+        "grids": [
+            {"name": "sde", "kind": "train", "axes": {"design": ["sde"], "train.seed": [0]},
+             "set": {"train.iterations": 2, "train.init": str(ctl)}},
+            {"name": "cma", "kind": "sweep", "prefix": "cma-", "axes": {"design": ["sde", "fixed"], "sweep.seed": [0]}},
+        ],
+    }  # fmt: skip
+    path = tmp_path / "cmp.yaml"
+    path.write_text(yaml.safe_dump(study, sort_keys=False))
+    root = tmp_path / "root"
+    assert [r.run_id for r in load_study(path).runs] == ["sde-seed0", "cma-sde-seed0", "cma-fixed-seed0"]
+    assert run_study(load_study(path), root)["ok"] == 3
+    finals = load_table(root, "finals").set_index("entrant")
+    runs = load_table(root, "runs").set_index("run_id")
+    assert sorted(finals.index) == sorted(runs.index)
+    assert finals.controller.map(lambda p: str(Path(p).parent)).eq(str(ctl)).all()  # one start controller
+    assert (finals.finetune_iterations == 1).all() and (finals.episodes == 2).all()
+    assert finals.sigma.map(len).eq(80).all()  # every muscle's triad, whatever the space
+    for run_id, row in runs.iterrows():
+        assert row.final_body_return == pytest.approx(finals.loc[run_id, "return_mean"])
+    assert finals.loc["cma-sde-seed0", "z"].tolist() == pytest.approx(
+        json.loads((root / "cma-sde-seed0" / "best_design.json").read_text())["z"]
+    )
+    # The design policy's run continued the controller: its own iteration count, the controller's weights to start.
+    assert load_table(root / "sde-seed0", "training").iteration.tolist() == [0, 1]
+    # Running it again redoes nothing, finals included.
+    stamp = sorted(p.stat().st_mtime_ns for p in (root / "finals").iterdir())
+    assert run_study(load_study(path), root)["skipped"] == 3
+    assert sorted(p.stat().st_mtime_ns for p in (root / "finals").iterdir()) == stamp
+    # The report compares the entrants.
+    out = report([str(root)], tmp_path / "report", frames=0)
+    assert {"study progress", "study final radars"} <= set(out["figures"])
+    bodies = (tmp_path / "report" / "study_final_bodies.csv").read_text()
+    for name in ("design policy", "CMA-ES spectral", "fixed body"):
+        assert name in bodies
+    assert (tmp_path / "report" / "study_differences.csv").is_file()
+
+
+@pytest.mark.parametrize(
+    ("final", "message"),
+    [
+        ({"iterations": -1}, "final.iterations must be an integer >= 0"),
+        ({"episodes": 0}, "final.episodes must be an integer >= 1"),
+        ({"controller": "nowhere"}, "final.controller: checkpoint not found: nowhere"),
+        ({"rounds": 3}, "final: unknown key 'rounds'"),
+    ],
+)
+def test_a_bad_final_step_is_a_one_line_error(final, message, tmp_path, capsys):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump({"grid": {"terrain": ["walk"]}, "final": final}))
+    assert main(["study", str(path), "--plan"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(message, err), err

@@ -452,3 +452,31 @@ def test_a_missing_basis_is_built_where_the_config_reads_it(tmp_path, capsys):
     built = basis.read_bytes()
     assert main([*args[:4], str(tmp_path / "r2"), *args[5:]]) == 0
     assert basis.read_bytes() == built  # an existing basis is never replaced
+
+
+def test_train_init_starts_a_new_run_from_a_controller(small_basis_file, tmp_path):
+    train(tiny("default", small_basis_file), tmp_path / "a")
+    a = checkpoint.read(tmp_path / "a")
+    # One iteration at a negligible learning rate: what it ends with is what it started from.
+    frozen = ["train.iterations=1", "train.ppo.learning_rate=1e-12", "train.ppo.schedule=fixed",
+              "train.design_policy.learning_rate=1e-12"]  # fmt: skip
+    train(tiny("default", small_basis_file, *frozen, f"train.init={tmp_path / 'a'}", "train.seed=3"), tmp_path / "b")
+    b = checkpoint.read(tmp_path / "b")
+    for key in ("actor_state_dict", "critic_state_dict"):
+        for name, value in a[key].items():
+            if "normalizer" not in name:  # the normalisers keep counting the new run's observations
+                torch.testing.assert_close(b[key][name], value, msg=name)
+    np.testing.assert_allclose(
+        json.loads((tmp_path / "b" / "learned_design.json").read_text())["z"],
+        json.loads((tmp_path / "a" / "learned_design.json").read_text())["z"],
+        atol=1e-6,
+    )
+    # Its own counters: one iteration of 4 envs x 8 steps, iteration 0 first.
+    assert b["coevo"]["env_steps"] == 32 and b["iter"] == 0
+    assert store.load(tmp_path / "b", "training").iteration.tolist() == [0]
+    # A controller made otherwise is refused before any work, naming what differs.
+    with pytest.raises(ConfigError, match="train.design_policy.distribution is 'tanh'"):
+        train(tiny("default", small_basis_file, "train.design_policy.distribution=clipped",
+                   f"train.init={tmp_path / 'a'}"), tmp_path / "c")  # fmt: skip
+    with pytest.raises(CheckpointError, match="another design space"):
+        train(tiny("fixed", small_basis_file, f"train.init={tmp_path / 'a'}"), tmp_path / "d")

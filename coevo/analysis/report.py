@@ -238,8 +238,8 @@ def study_section(root: Location, out: Path, missing: list[str]) -> StudySection
     """
     if not root.files("runs/*.parquet"):
         return None
-    runs = load(root, "runs")
-    runs = runs[(runs["kind"] == "train") & (runs["folder"].str.len() > 0)]
+    runs_all = load(root, "runs")
+    runs = runs_all[(runs_all["kind"] == "train") & (runs_all["folder"].str.len() > 0)]
     name = str(runs["experiment"].iloc[0]) if len(runs) else root.name
     try:
         training = load(root, "training")
@@ -281,6 +281,8 @@ def study_section(root: Location, out: Path, missing: list[str]) -> StudySection
         section.figures["study radars"] = figures.radar_grid(mean, out / "study-radars.png")
         section.captions["study radars"] = ("RQ2 and RQ3: each method's learned design (the design policy's mean, "
                                             "averaged over seeds), one radar per method and terrain.")  # fmt: skip
+    if root.files("finals/*.parquet"):
+        _comparison(root, runs_all, section, out)
     k = finals.assign(k=finals["method"].map(_k_of)).dropna(subset=["k"])
     k = k[k["terrain"] == "walk"] if "walk" in set(k["terrain"]) else k
     if k["k"].nunique() > 1:
@@ -288,6 +290,39 @@ def study_section(root: Location, out: Path, missing: list[str]) -> StudySection
         section.captions["study k"] = "RQ4: final return against k, each seed and the mean with its 95 % interval."
         section.tables["study k"] = _final_table(k)
     return section
+
+
+def _comparison(root: Location, runs: pd.DataFrame, section: StudySection, out: Path) -> None:
+    """The comparison of design searches (a study with a ``final:`` step) into ``section``."""
+    from coevo.analysis import comparison
+    from coevo.sim.myoleg import load_model
+
+    bodies = load(root, "finals")
+    section.tables["study final bodies"] = comparison.final_bodies(bodies)
+    section.tables["study differences"] = comparison.differences(bodies)
+    tables = {}
+    for _, r in runs[runs["folder"].str.len() > 0].iterrows():
+        try:
+            tables[r["run_id"]] = load(r["folder"], TABLE_OF_KIND[r["kind"]])
+        except InputError:
+            continue  # a run not begun yet
+    prog = comparison.progress(runs, tables)
+    if not prog.empty:
+        levels = comparison.thresholds(prog)
+        section.tables["study steps to threshold"] = comparison.steps_to_threshold(prog, levels)
+        section.figures["study progress"] = figures.threshold_curves(prog, levels, out / "study-progress.png")
+        section.captions["study progress"] = (
+            "Each search's progress against its own env steps: the best (running maximum) of the mean return of the "
+            "bodies it samples (a coevo train run's training return, a sweep's generation mean fitness); dashed: "
+            "50, 75 and 90 % of the highest level reached on that terrain, the steps-to-threshold table's levels."
+        )
+    model = load_model()
+    names = [model.actuator(i).name for i in range(model.nu)]
+    section.figures["study final radars"] = figures.radar_grid(comparison.mean_bodies(bodies, names),
+                                                               out / "study-final-radars.png")  # fmt: skip
+    section.captions["study final radars"] = (
+        "Each entrant's final body (σ, ν, κ per muscle group, left and right averaged), the mean over its seeds."
+    )
 
 
 def _final_table(finals: pd.DataFrame) -> pd.DataFrame:
@@ -419,7 +454,13 @@ def _html(dirs: Sequence[str | Path], made: dict[str, Path], captions: dict[str,
         f"return threshold {threshold:g}</p>",
         *[
             f"<h2>Study {html.escape(sec.name)}: {html.escape(k.removeprefix('study '))}</h2>"
-            + t.drop(columns=["final_return", "ci95"]).to_html(index=False, na_rep="—")
+            + t.drop(
+                columns=[
+                    c
+                    for c in ("final_return", "return_mean", "ci95")
+                    if c in t and any("±" in str(x) for x in t.columns)
+                ]
+            ).to_html(index=False, float_format=lambda v: f"{v:.4g}", na_rep="—")
             for sec in sections
             for k, t in sec.tables.items()
         ],  # fmt: skip

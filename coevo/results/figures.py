@@ -284,6 +284,39 @@ def radar_grid(designs: dict[str, dict[str, dict[str, float]]], path: str | Path
     return _save(fig, path)
 
 
+def threshold_curves(progress: pd.DataFrame, levels: dict[str, list[float]], path: str | Path) -> Path:
+    """One panel per terrain, one line per entrant: the best return reached so far against env steps.
+
+    ``progress`` is :func:`coevo.analysis.comparison.progress`'s table; thin lines are seeds, thick their mean
+    (interpolated onto a grid up to the shortest seed), dashed the ``levels`` the steps-to-threshold table uses.
+    """
+    if progress.empty:
+        raise ValueError("threshold_curves: no progress rows")
+    from coevo.analysis.comparison import _order, _terrains
+
+    terrains = _terrains(progress["terrain"])
+    fig, axes = plt.subplots(1, len(terrains), figsize=(5.2 * len(terrains), 4), squeeze=False)
+    for ax, terrain in zip(axes[0], terrains, strict=True):
+        here = progress[progress["terrain"] == terrain]
+        for name in _order(here["entrant"]):
+            runs = [g.sort_values("env_steps") for _, g in here[here["entrant"] == name].groupby("run_id")]
+            grid = np.linspace(max(r["env_steps"].min() for r in runs), min(r["env_steps"].max() for r in runs), 200)
+            ys = np.array([np.interp(grid, r["env_steps"], r["best"]) for r in runs])
+            line = ax.plot(grid / 1e3, ys.mean(axis=0), lw=2, label=f"{name} ({len(runs)} seeds)")[0]
+            for r in runs:
+                ax.plot(r["env_steps"] / 1e3, r["best"], lw=0.6, alpha=0.4, color=line.get_color())
+        for level in levels.get(terrain, []):
+            ax.axhline(level, color="grey", ls="--", lw=0.7)
+        ax.set_title(terrain)
+        ax.set_xlabel("env steps of the search (thousands)")
+        ax.set_ylabel("best return so far")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("Progress of each search (train: mean training return; sweep: generation mean fitness); "
+                 "dashed: threshold levels", fontsize=9)  # fmt: skip
+    return _save(fig, path)
+
+
 def k_curve(finals: pd.DataFrame, path: str | Path) -> Path:
     """Final return against the latent dimension k: each seed (dots) and the mean with its 95 % interval."""
     if finals.empty:

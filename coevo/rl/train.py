@@ -366,10 +366,11 @@ def train(
 def start_from(runner: Runner, source: str, meta: dict[str, Any]) -> str:
     """Load ``source``'s controller (``train.init``) into a new run's ``runner``; returns the checkpoint's path.
 
-    Everything learned comes over (actor, critic, normalisers, optimiser, design policy with its baseline and
-    buffer, the adaptive learning rate); what counts the run does not: iteration, env steps and wall time start at
-    0, and the RNG states stay the new run's own, so its seed still decides its noise. The checkpoint must be made
-    for this run's observation layout, design space and basis, with the same networks and design policy.
+    Everything learned comes over: actor, critic, normalisers, optimiser, the design policy with its baseline and
+    buffer, and the learning rate where the schedule is adaptive (a fixed one is this run's). What counts the run
+    does not: iteration, env steps and wall time start at 0, and the RNG states stay the new run's own, so its seed
+    still decides its noise. The checkpoint must be made for this run's observation layout, design space and
+    basis, with the same networks and design policy.
     """
     from coevo.rl.algorithm import _rng_state, _set_rng_state
     from coevo.rl.shipped import resolve_controller
@@ -392,6 +393,14 @@ def start_from(runner: Runner, source: str, meta: dict[str, Any]) -> str:
     own = _rng_state(runner.env)
     runner.alg.load(data, None, True)
     runner.alg.env_steps, runner.alg.wall_s = 0, 0.0
+    ppo = ours["ppo"]
+    if ppo["schedule"] == "fixed":  # this run's rate; an adaptive one goes on from where the controller's was
+        runner.alg.learning_rate = float(ppo["learning_rate"])
+        for group in runner.alg.optimizer.param_groups:
+            group["lr"] = runner.alg.learning_rate
+    if runner.alg.designer is not None:  # Adam's state comes with the design policy; its rate is this run's
+        for group in runner.alg.designer.optimizer.param_groups:
+            group["lr"] = float(ours["design_policy"]["learning_rate"])
     _set_rng_state(runner.env, own)
     return str(data["path"])
 

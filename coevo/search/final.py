@@ -104,7 +104,7 @@ def final(
         result = worker.evaluate_candidate(weights, body.z, seed, seed)
     finally:
         worker.close()
-    triads = result["triads"]
+    triads = body.space.decode(np.asarray(body.z, dtype=float)).triads  # every muscle's, whatever the space
     label = label or f"{body.kind}-{body.method}"
     row = {
         "experiment": "final", "run_id": label, "method": body.method, "terrain": cfg.terrain, "seed": seed,

@@ -1,0 +1,179 @@
+"""A comparison of design searches: each entrant's final body, whether the differences beat seed noise, and progress.
+
+It reads a study root with a ``final:`` step (``coevo study compare``): the ``finals`` table holds every run's final
+body after the same fine-tuning from the same start controller, with 8 evaluation episodes; the runs' own tables
+(``training`` for a ``coevo train`` run, ``generations`` for a sweep) hold how each search progressed.
+
+An *entrant* is a search, named from its row: ``design policy`` (SDE's π(z | s0), a ``coevo train`` run),
+``CMA-ES spectral`` / ``CMA-ES direct`` (a sweep over that space) and ``fixed body`` (a sweep over the fixed space:
+the same inner loop, no search). Its seeds are its runs.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from coevo.results.figures import ci95
+
+#: How entrants are ordered in tables and figures (others follow, sorted).
+ORDER = ("design policy", "CMA-ES spectral", "CMA-ES direct", "fixed body")
+
+
+def entrant_name(kind: str, method: str) -> str:
+    """An entrant's name from a finals or runs row's ``kind`` (train | sweep | …) and ``method``."""
+    if kind == "train":
+        return "design policy" if method == "sde" else f"design policy ({method})"
+    if method == "fixed":
+        return "fixed body"
+    return "CMA-ES spectral" if method == "sde" else f"CMA-ES {method}"
+
+
+def _order(names: Any) -> list[str]:
+    names = list(dict.fromkeys(names))
+    return [n for n in ORDER if n in names] + sorted(n for n in names if n not in ORDER)
+
+
+def _terrains(names: Any) -> list[str]:
+    known = ("walk", "rough", "hilly", "stair")
+    return sorted(set(names), key=lambda t: (known.index(t) if t in known else 9, t))
+
+
+def with_entrants(finals: pd.DataFrame) -> pd.DataFrame:
+    """The finals table with an ``entrant_name`` column."""
+    return finals.assign(entrant_name=[entrant_name(k, m) for k, m in zip(finals["kind"], finals["method"],
+                                                                          strict=True)])  # fmt: skip
+
+
+def final_bodies(finals: pd.DataFrame) -> pd.DataFrame:
+    """Per terrain and entrant: the final bodies' return over seeds, mean ± 95 % (Student's t), and how they walk."""
+    finals = with_entrants(finals)
+    rows = []
+    for terrain in _terrains(finals["terrain"]):
+        here = finals[finals["terrain"] == terrain]
+        for name in _order(here["entrant_name"]):
+            g = here[here["entrant_name"] == name]
+            mean, half = ci95(g["return_mean"])
+            rows.append({
+                "terrain": terrain, "entrant": name, "seeds": len(g), "return_mean": mean, "ci95": half,
+                "return_sd_over_seeds": float(g["return_mean"].std(ddof=1)) if len(g) > 1 else math.nan,
+                "return_before": float(g["return_before"].mean()), "length_mean": float(g["length_mean"].mean()),
+                "fell_fraction": float(g["fell_fraction"].mean()),
+                "final body return (mean ± 95 %)": f"{mean:.1f} ± {half:.1f}" if half == half else f"{mean:.1f}",
+            })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def differences(finals: pd.DataFrame, resamples: int = 10_000, seed: int = 0) -> pd.DataFrame:
+    """Every pair of entrants per terrain: difference of mean final-body returns, Welch's test and a bootstrap.
+
+    The bootstrap resamples each entrant's seeds with replacement (``resamples`` times, seeded) and takes the 2.5
+    and 97.5 percentiles of the difference of means. A difference is called *beyond seed noise* when Welch's
+    two-sided p < 0.05 and the bootstrap interval excludes 0; with 3 seeds per entrant only large, consistent
+    differences pass, which is the point.
+    """
+    from scipy import stats
+
+    finals = with_entrants(finals)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for terrain in _terrains(finals["terrain"]):
+        here = finals[finals["terrain"] == terrain]
+        for a, b in itertools.combinations(_order(here["entrant_name"]), 2):
+            x = here.loc[here["entrant_name"] == a, "return_mean"].to_numpy(float)
+            y = here.loc[here["entrant_name"] == b, "return_mean"].to_numpy(float)
+            diff = float(x.mean() - y.mean())
+            if len(x) > 1 and len(y) > 1 and (x.std() > 0 or y.std() > 0):
+                p = float(stats.ttest_ind(x, y, equal_var=False).pvalue)
+            else:
+                p = math.nan
+            boot = rng.choice(x, (resamples, len(x))).mean(1) - rng.choice(y, (resamples, len(y))).mean(1)
+            lo, hi = (float(v) for v in np.percentile(boot, [2.5, 97.5]))
+            beyond = bool(p < 0.05 and (lo > 0 or hi < 0))
+            verdict = f"{a} {'>' if diff > 0 else '<'} {b}" if beyond else "within seed noise"
+            rows.append({"terrain": terrain, "a": a, "b": b, "difference": diff, "bootstrap_lo": lo,
+                         "bootstrap_hi": hi, "welch_p": p, "beyond_seed_noise": beyond,
+                         "verdict": verdict})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def progress(runs: pd.DataFrame, tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """Each run's search progress against its env steps: run_id, entrant, terrain, seed, env_steps, value.
+
+    ``tables`` maps run ids to their ``training`` rows (a ``coevo train`` run: the mean training return, a rolling
+    mean over 10 iterations) or ``generations`` rows (a sweep: the generation's mean fitness). Both are the
+    return of the bodies the search is sampling at that point, averaged over them; ``best`` is its running maximum.
+    """
+    out = []
+    for _, r in runs.iterrows():
+        t = tables.get(r["run_id"])
+        if t is None or t.empty:
+            continue
+        if r["kind"] == "train":
+            t = t.sort_values("iteration")
+            value = t["return_mean"].ffill().rolling(10, min_periods=1).mean().to_numpy()
+        else:
+            t = t.sort_values("generation")
+            value = t["mean_fitness"].to_numpy()
+        out.append(pd.DataFrame({"run_id": r["run_id"], "entrant": entrant_name(r["kind"], r["method"]),
+                                 "terrain": r["terrain"], "seed": int(r["seed"]),
+                                 "env_steps": t["env_steps"].to_numpy(), "value": value}))  # fmt: skip
+    if not out:
+        return pd.DataFrame(columns=["run_id", "entrant", "terrain", "seed", "env_steps", "value", "best"])
+    df = pd.concat(out, ignore_index=True)
+    df["best"] = df.groupby("run_id")["value"].cummax()
+    return df
+
+
+def thresholds(prog: pd.DataFrame, fractions: tuple[float, ...] = (0.5, 0.75, 0.9)) -> dict[str, list[float]]:
+    """Per terrain, return levels to reach: ``fractions`` of the highest level any run reached there."""
+    return {t: [round(f * float(g["best"].max()), 1) for f in fractions] for t, g in prog.groupby("terrain")}
+
+
+def steps_to_threshold(prog: pd.DataFrame, levels: dict[str, list[float]]) -> pd.DataFrame:
+    """Per terrain, entrant and level: the env steps each seed first reached it (median over seeds that did)."""
+    rows = []
+    for terrain in _terrains(prog["terrain"]):
+        here = prog[prog["terrain"] == terrain]
+        for name in _order(here["entrant"]):
+            mine = here[here["entrant"] == name]
+            for level in levels.get(terrain, []):
+                hit = [float(g.loc[g["best"] >= level, "env_steps"].min()) if (g["best"] >= level).any() else math.nan
+                       for _, g in mine.groupby("run_id")]  # fmt: skip
+                done = [h for h in hit if h == h]
+                median = float(np.median(done)) if done else math.nan
+                rows.append({"terrain": terrain, "entrant": name, "level": level, "seeds": len(hit),
+                             "reached": len(done), "median_env_steps": median})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def body_groups(row: pd.Series, muscle_names: list[str]) -> dict[str, dict[str, float]]:
+    """A finals row's body as ``{muscle group: {sigma, nu, kappa}}``, left and right averaged (for the radars)."""
+    names = list(muscle_names)
+    if len(row["sigma"]) != len(names):  # rows of a symmetric space once held one muscle per left/right group
+        from coevo.morphology.symmetry import SymmetryGroups
+
+        names = [names[i] for i in SymmetryGroups.from_names(names).representatives]
+    groups: dict[str, dict[str, list[float]]] = {}
+    for name, s, n, k in zip(names, row["sigma"], row["nu"], row["kappa"], strict=True):
+        base = name[:-2] if name.endswith(("_l", "_r")) else name
+        g = groups.setdefault(base, {"sigma": [], "nu": [], "kappa": []})
+        g["sigma"].append(s), g["nu"].append(n), g["kappa"].append(k)
+    return {b: {p: float(np.mean(v)) for p, v in g.items()} for b, g in groups.items()}
+
+
+def mean_bodies(finals: pd.DataFrame, muscle_names: list[str]) -> dict[str, dict[str, dict[str, float]]]:
+    """Each entrant's final body per terrain, averaged over seeds: ``{"<entrant> on <terrain>": groups}``."""
+    finals = with_entrants(finals)
+    out = {}
+    for terrain in _terrains(finals["terrain"]):
+        here = finals[finals["terrain"] == terrain]
+        for name in _order(here["entrant_name"]):
+            bodies = [body_groups(r, muscle_names) for _, r in here[here["entrant_name"] == name].iterrows()]
+            out[f"{name} on {terrain}"] = {g: {p: float(np.mean([b[g][p] for b in bodies])) for p in bodies[0][g]}
+                                           for g in bodies[0]}  # fmt: skip
+    return out
