@@ -385,11 +385,11 @@ def cmd_render(args: argparse.Namespace) -> None:
 def cmd_eval(args: argparse.Namespace) -> None:
     """Deterministic evaluation of a checkpoint's controller on a body (default: the design policy's mean)."""
     from coevo.rl.evaluate import evaluate, evaluate_in_myosuite, load_controller, record_evaluation
-    from coevo.sim.terrain import check_terrain
+    from coevo.sim.terrain import terrain_spec
 
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
-    terrain = check_terrain(args.terrain) if args.terrain else None
+    terrain = terrain_spec(args.terrain) if args.terrain else None
     ctl = load_controller(args.checkpoint)
     terrain = terrain or ctl.cfg.terrain
     triads, source, z = _body(args, ctl)
@@ -405,9 +405,14 @@ def cmd_eval(args: argparse.Namespace) -> None:
         f"{result['episodes']} episodes from seed {args.seed}",
         f"return {result['return_mean']:.3f} ± {result['return_std']:.3f}   length {result['length_mean']:.1f}   "
         f"fell {100 * result['fell_fraction']:.0f} %   diverged {result['diverged']}",
-        f"{'seed':>6}{'return':>12}{'length':>8}{'fell':>6}",
+        f"{'seed':>6}{'terrain':>8}{'return':>12}{'length':>8}{'fell':>6}",
     ]
-    lines += [f"{e['seed']:>6}{e['return']:>12.3f}{e['length']:>8.0f}{e['fell']:>6.0f}" for e in result["per_episode"]]
+    lines += [f"{e['seed']:>6}{e['terrain']:>8}{e['return']:>12.3f}{e['length']:>8.0f}{e['fell']:>6.0f}"
+              for e in result["per_episode"]]  # fmt: skip
+    if len(result["per_terrain"]) > 1:
+        lines += [f"{k:>8}: return {v['return_mean']:.3f} over {v['episodes']} episodes, length "
+                  f"{v['length_mean']:.1f}, fell {100 * v['fell_fraction']:.0f} %"
+                  for k, v in result["per_terrain"].items()]  # fmt: skip
     if gait:
         lines.append("gait: " + "  ".join(f"{k} {v:.3g}" for k, v in gait.items()))
     lines.append(f"recorded: {result['recorded']} (the evaluations table)")
@@ -513,7 +518,11 @@ def _body_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--design", help="JSON file with 'z' (learned_design.json, best_design.json) or per-muscle 'triads'")
     p.add_argument("--z", help="latent design values separated by commas")
-    p.add_argument("--terrain", help="walk | rough | hilly | stair (default: the checkpoint's)")
+    p.add_argument(
+        "--terrain",
+        help="walk | rough | hilly | stair, or (eval) a mix such as walk:0.5+stair:0.5, its "
+        "episodes split over it (default: the checkpoint's)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -9,11 +9,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 from coevo.config import ConfigError, flatten, from_dict, load_config, option, section, to_dict
+from coevo.errors import InputError
 from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
 from coevo.sim.batch import SimConfig
 from coevo.sim.task import TaskConfig
-from coevo.sim.terrain import TERRAINS, varies_per_reset
+from coevo.sim.terrain import is_mix, parse_terrain, terrain_spec, varies_per_reset
 
 if TYPE_CHECKING:  # the VecEnv pulls in torch and rsl-rl: only make_env needs it
     from coevo.sim.vecenv import MyoLegVecEnv
@@ -203,13 +204,29 @@ class SweepConfig:
 class ExperimentConfig:
     """Everything a coevo run reads. Each section is documented where its dataclass is declared."""
 
-    terrain: str = option("walk", "task terrain: walk | rough | hilly | stair", choices=tuple(TERRAINS))
+    terrain: str | dict[str, float] = option(
+        "walk",
+        "task terrain: walk | rough | hilly | stair, or a mix of them with weights ({walk: 0.5, stair: 0.5}, also "
+        "written walk:0.5+stair:0.5): each env draws its terrain at every reset",
+    )
     basis: BasisConfig = section(BasisConfig)
     design: DesignConfig = section(DesignConfig)
     sim: SimConfig = section(SimConfig)
     task: TaskConfig = section(TaskConfig)
     train: TrainConfig = section(TrainConfig)
     sweep: SweepConfig = section(SweepConfig)
+
+    def __post_init__(self) -> None:
+        # One form everywhere after loading: a terrain's name, or the mix's canonical text (walk:0.5+stair:0.5).
+        try:
+            object.__setattr__(self, "terrain", terrain_spec(self.terrain))
+        except InputError as err:
+            raise ConfigError(f"config key 'terrain': {err}") from None
+
+
+def terrain_obs(cfg: ExperimentConfig) -> bool:
+    """Whether the ``terrain`` observation group is on: ``task.terrain_obs``, else on for a mix of terrains."""
+    return is_mix(cfg.terrain) if cfg.task.terrain_obs is None else cfg.task.terrain_obs
 
 
 def eval_episodes(cfg: ExperimentConfig) -> int:
@@ -222,6 +239,9 @@ def eval_episodes(cfg: ExperimentConfig) -> int:
     """
     if cfg.sweep.eval_episodes is not None:
         return cfg.sweep.eval_episodes
+    mix = parse_terrain(cfg.terrain)
+    if len(mix) > 1:
+        return 2 * len(mix)  # split evenly over the mix's terrains (coevo.sim.terrain.even_split)
     return 8 if varies_per_reset(cfg.terrain, not cfg.task.random_terrain_scale) else 1
 
 

@@ -22,6 +22,7 @@ import pyarrow.parquet as pq
 from coevo.errors import InputError
 from coevo.location import Location
 from coevo.sim.gait import METRICS as GAIT_METRICS
+from coevo.sim.terrain import KINDS as TERRAIN_KINDS
 
 ROWS_PER_FILE = 1000
 _META_TABLE = b"coevo.table"
@@ -38,6 +39,8 @@ _GAIT = [(f"gait_{m}", _F) for m in GAIT_METRICS]
 #: What a fine-tuned candidate's (or an entrant's final body's) evaluation measured, beside its return.
 _OUTCOME = [("return_std", _F), ("length_mean", _F), ("fell_fraction", _F), ("diverged", _I), ("env_steps", _I),
             ("wall_s", _F)]  # fmt: skip
+#: The mean return per terrain kind (NaN where none was met): training v4, candidates v3.
+_PER_TERRAIN = [(f"return_{k}", _F) for k in TERRAIN_KINDS]
 #: What a generation's fine-tuning and the update rule's check measured (generations, version 2).
 _UPDATE = [("finetune_gain", _F), ("accepted", pa.bool_()), ("check_incumbent", _F), ("check_candidate", _F)]
 
@@ -49,7 +52,7 @@ def _table(*columns: tuple[str, pa.DataType]) -> pa.Schema:
 #: The tables coevo writes, by name: (schema version, Arrow schema). The README documents every column.
 TABLES: dict[str, tuple[int, pa.Schema]] = {
     "training": (
-        3,
+        4,
         _table(
             ("iteration", _I),
             ("env_steps", _I),
@@ -80,10 +83,11 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("action_std", _F),
             ("action_clipped", _F),
             ("loss_symmetry", _F),
+            *_PER_TERRAIN,
         ),  # fmt: skip
     ),
     "candidates": (
-        2,
+        3,
         _table(
             ("space", _S),
             ("generation", _I),
@@ -102,10 +106,11 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("node", _S),
             ("worker", _I),
             *_GAIT,
+            *_PER_TERRAIN,
         ),  # fmt: skip
     ),
     "evaluations": (
-        1,
+        2,
         _table(
             ("checkpoint", _S),
             ("iteration", _I),
@@ -113,6 +118,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("simulator", _S),
             ("episode", _I),
             ("episode_seed", _I),
+            ("terrain_kind", _S),
             ("z", _LIST),
             ("return", _F),
             ("length", _F),
@@ -140,7 +146,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "finals": (
-        1,
+        2,
         _table(
             ("entrant", _S),
             ("source", _S),
@@ -157,6 +163,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("return_mean", _F),
             *_OUTCOME,
             *_GAIT,
+            *_PER_TERRAIN,
         ),  # fmt: skip
     ),
     "generations": (
@@ -186,6 +193,10 @@ ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {
     ("training", 2): [("action_clipped", _F), ("loss_symmetry", _F)],
     ("training", 3): [("design_latent_clipped", _F)],
     ("generations", 2): _UPDATE,
+    ("training", 4): _PER_TERRAIN,
+    ("candidates", 3): _PER_TERRAIN,
+    ("evaluations", 2): [("terrain_kind", _S)],
+    ("finals", 2): _PER_TERRAIN,
     ("runs", 2): [("final_body_return", _F)],
 }
 

@@ -58,7 +58,8 @@ class DesignPPO(PPO):
         self.space = make_space(from_dict(DesignConfig, self.design_cfg["space"], "design"), env.muscle_names)
         if self.space.dim:
             policy_cfg = from_dict(DesignPolicyConfig, self.design_cfg["policy"], "train.design_policy")
-            self.designer = DesignLearner(self.space, obs["policy"].shape[1], env.num_envs, policy_cfg)
+            s0_dim = getattr(env, "start_state_dim", obs["policy"].shape[1])  # policy group (+ terrain group)
+            self.designer = DesignLearner(self.space, s0_dim, env.num_envs, policy_cfg)
             env.set_design_source(self.designer)
 
     def process_env_step(
@@ -127,12 +128,19 @@ class DesignPPO(PPO):
 
 
 def _rng_state(env: VecEnv | None) -> dict:
-    terrain = [r.bit_generator.state for r in env.batch.rngs] if env is not None and hasattr(env, "batch") else []
-    return {"torch": torch.get_rng_state(), "terrain": terrain}
+    batch = getattr(env, "batch", None)
+    terrain = [r.bit_generator.state for r in batch.rngs] if batch is not None else []
+    kinds = [r.bit_generator.state for r in batch.kind_rngs] if batch is not None else []  # a mix's draws
+    return {"torch": torch.get_rng_state(), "terrain": terrain, "terrain_kinds": kinds}
 
 
 def _set_rng_state(env: VecEnv | None, state: dict) -> None:
     torch.set_rng_state(state["torch"])
-    if env is not None and hasattr(env, "batch") and len(state["terrain"]) == len(env.batch.rngs):
-        for r, s in zip(env.batch.rngs, state["terrain"], strict=True):
-            r.bit_generator.state = s
+    batch = getattr(env, "batch", None)
+    if batch is None:
+        return
+    for key, rngs in (("terrain", batch.rngs), ("terrain_kinds", batch.kind_rngs)):
+        saved = state.get(key, [])  # checkpoints from before mixes have no kind draws
+        if len(saved) == len(rngs):
+            for r, s in zip(rngs, saved, strict=True):
+                r.bit_generator.state = s

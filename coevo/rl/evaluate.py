@@ -31,6 +31,7 @@ from coevo.sim.gait import METRICS as GAIT_METRICS
 from coevo.sim.gait import GaitProbe, GaitTrace, gait_metrics, mean_metrics
 from coevo.sim.myoleg import load_model
 from coevo.sim.task import TaskConfig
+from coevo.sim.terrain import KINDS
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig, design_observation
 
 
@@ -59,14 +60,17 @@ class Controller:
 
 def build_models(cfg: ExperimentConfig) -> tuple[MLPModel, MLPModel]:
     """A fresh actor and critic of the config's networks over MyoLeg's ``policy`` and ``design`` groups."""
-    from coevo.rl.train import runner_config
+    from coevo.rl.train import obs_groups, runner_config, terrain_dim
     from coevo.sim.task import WalkTask
 
     model = load_model()
     policy_dim = WalkTask(model, TaskConfig(), "walk").obs_dim
-    obs = TensorDict({"policy": torch.zeros(1, policy_dim), "design": torch.zeros(1, model.nu * 3)}, batch_size=[1])
+    groups = {"policy": torch.zeros(1, policy_dim), "design": torch.zeros(1, model.nu * 3)}
+    if terrain_dim(cfg):
+        groups["terrain"] = torch.zeros(1, terrain_dim(cfg))
+    obs = TensorDict(groups, batch_size=[1])
     rcfg = runner_config(cfg, {})
-    groups = {"actor": ["policy", "design"], "critic": ["policy", "design"]}
+    groups = {"actor": obs_groups(cfg), "critic": obs_groups(cfg)}
     models = []
     for name, out in (("actor", model.nu), ("critic", 1)):
         kwargs = {k: v for k, v in rcfg[name].items() if k != "class_name"}
@@ -96,16 +100,24 @@ def load_controller(path: str | Path) -> Controller:
     actor.eval()
     policy = None
     if space.dim and data["coevo"].get("design") is not None:  # a sweep's shared controller has none
-        policy = DesignPolicy(int(meta["policy_dim"]), space.lower, space.upper, cfg.train.design_policy)
+        s0_dim = int(meta["policy_dim"]) + int(meta.get("terrain_dim", 0))  # s0: policy (+ terrain) group
+        policy = DesignPolicy(s0_dim, space.lower, space.upper, cfg.train.design_policy)
         policy.load_state_dict(data["coevo"]["design"]["policy"])
         policy.eval()
     return Controller(actor, cfg, space, policy, data["path"], int(data["iter"]))
 
 
-def _summary(episodes: list[dict[str, float]], diverged: int) -> dict[str, Any]:
+def _summary(episodes: list[dict[str, Any]], diverged: int) -> dict[str, Any]:
     ret = np.array([e["return"] for e in episodes])
     gaits = [e["gait"] for e in episodes if "gait" in e]
+    per_terrain = {}
+    for kind in dict.fromkeys(e["terrain"] for e in episodes):
+        mine = [e for e in episodes if e["terrain"] == kind]
+        per_terrain[kind] = {"episodes": len(mine), "return_mean": float(np.mean([e["return"] for e in mine])),
+                             "length_mean": float(np.mean([e["length"] for e in mine])),
+                             "fell_fraction": float(np.mean([e["fell"] for e in mine]))}  # fmt: skip
     return {
+        "per_terrain": per_terrain,
         "episodes": len(episodes),
         "return_mean": float(ret.mean()),
         "return_std": float(ret.std()),
@@ -129,21 +141,29 @@ def evaluate(
 ) -> dict[str, Any]:
     """E deterministic episodes of ``controller`` on the body ``triads``: return, length, falls and gait metrics.
 
-    Per episode and as means over them (``gait``: :func:`coevo.sim.gait.gait_metrics`). ``env`` (E envs on
-    ``terrain``) is reused instead of building one, e.g. by a sweep worker for every candidate: it
-    is reseeded and given the body, so the episodes are those a fresh env would run.
+    Per episode and as means over them (``gait``: :func:`coevo.sim.gait.gait_metrics`), and per terrain
+    (``per_terrain``). On a mix of terrains the episodes are split over its terrains in proportion to their weights
+    (:func:`coevo.sim.terrain.even_split`), not drawn, so every evaluation meets the same grounds. ``env`` (E envs
+    on ``terrain``) is reused instead of building one, e.g. by a sweep worker for every candidate: it is reseeded
+    and given the body, so the episodes are those a fresh env would run.
     """
+    from coevo.experiment import terrain_obs
+    from coevo.sim.terrain import even_split, parse_terrain
+
     if episodes < 1:
         raise InputError(f"episodes must be >= 1, got {episodes}")
-    task = task or controller.cfg.task
+    # The env gives the groups the controller reads, whatever the terrain it is evaluated on.
+    task = dataclasses.replace(task or controller.cfg.task, terrain_obs=terrain_obs(controller.cfg))
+    mix = parse_terrain(terrain)
+    kinds = even_split(mix, episodes) if len(mix) > 1 else None
     own = env is None
     if own:
         env = MyoLegVecEnv(terrain, SimConfig(num_envs=episodes, threads=threads, seed=seed), task, designs=triads)
-    else:
-        if env.num_envs != episodes:
-            raise ValueError(f"an evaluation env of {env.num_envs} envs cannot run {episodes} episodes")
-        env.reseed(seed)
-        env.set_designs(triads, now=True)
+    elif env.num_envs != episodes:
+        raise ValueError(f"an evaluation env of {env.num_envs} envs cannot run {episodes} episodes")
+    env.batch.pin_kinds(kinds)
+    env.reseed(seed)
+    env.set_designs(triads, now=True)
     finished: dict[int, dict[str, Any]] = {}
     diverged = 0
     obs = env.get_observations()
@@ -164,6 +184,7 @@ def evaluate(
                 if i not in finished:
                     finished[int(i)] = {
                         "seed": seed + int(i),
+                        "terrain": KINDS[int(log["Episode/terrain"][j])],
                         "return": float(log["Episode/return"][j]),
                         "length": float(log["Episode/length"][j]),
                         "fell": float(log["Episode/fell"][j]),
@@ -184,18 +205,23 @@ def evaluate_in_myosuite(
     import gymnasium as gym
     import myosuite  # noqa: F401  (registers the envs)
 
+    from coevo.experiment import terrain_obs
     from coevo.morphology.triad import MuscleParams
-    from coevo.sim.terrain import TERRAINS
+    from coevo.sim.terrain import TERRAINS, even_split, parse_terrain
 
     task = controller.cfg.task
-    if dataclasses.replace(task, max_episode_steps=TaskConfig().max_episode_steps) != TaskConfig():
+    if terrain_obs(controller.cfg):
+        raise InputError("--in-myosuite: this controller reads the terrain group, which MyoSuite's envs do not give")
+    if dataclasses.replace(task, max_episode_steps=TaskConfig().max_episode_steps, terrain_obs=None) != TaskConfig():
         raise InputError(
             "--in-myosuite needs the task section at MyoSuite's registered values (the checkpoint's differ)"
         )
     design = torch.as_tensor(design_observation(triads)[None], dtype=torch.float32)
     rows: list[dict[str, float]] = []
+    mix = parse_terrain(terrain)
+    kinds = even_split(mix, episodes) if len(mix) > 1 else [terrain] * episodes
     for i in range(episodes):
-        env = gym.make(TERRAINS[terrain])
+        env = gym.make(TERRAINS[kinds[i]])
         gain, bias = MuscleParams(env.unwrapped.model).rows(triads)
         env.unwrapped.model.actuator_gainprm[:] = gain
         env.unwrapped.model.actuator_biasprm[:] = bias
@@ -211,7 +237,8 @@ def evaluate_in_myosuite(
                 fell = bool(term)
                 break
         env.close()
-        rows.append({"seed": seed + i, "return": total, "length": float(length), "fell": float(fell)})
+        rows.append({"seed": seed + i, "terrain": kinds[i], "return": total, "length": float(length),
+                     "fell": float(fell)})  # fmt: skip
     return _summary(rows, 0)
 
 
@@ -245,7 +272,8 @@ def record_evaluation(
     for k, e in enumerate(result["per_episode"]):
         gait = e.get("gait") or {}
         rows.append({
-            **shared, "episode": k, "episode_seed": int(e["seed"]), "return": e["return"], "length": e["length"],
+            **shared, "episode": k, "episode_seed": int(e["seed"]), "terrain_kind": e["terrain"],
+            "return": e["return"], "length": e["length"],
             "fell": e["fell"], "diverged": int(result["diverged"]) if k == 0 else 0,
             **{f"gait_{m}": float(gait.get(m, nan)) for m in GAIT_METRICS},
         })  # fmt: skip

@@ -27,7 +27,7 @@ import yaml
 
 from coevo import __version__
 from coevo.config import ConfigError, flatten, load_config, to_dict, write_config
-from coevo.experiment import ExperimentConfig, SymmetryConfig, make_env, method_name, upgrade_stored
+from coevo.experiment import ExperimentConfig, SymmetryConfig, make_env, method_name, terrain_obs, upgrade_stored
 from coevo.location import Location, Staging, is_uri
 from coevo.morphology.spaces import DesignSpace, make_space
 from coevo.results.store import REWARD_TERMS, TableWriter
@@ -124,17 +124,32 @@ def run_meta(cfg: ExperimentConfig, space: DesignSpace) -> dict[str, Any]:
 
     task = WalkTask(load_model(), TaskConfig(), "walk")
     layout = ",".join(f"{k}:{task.layout[k].stop - task.layout[k].start}" for k in OBS_KEYS)
+    ground = terrain_dim(cfg)
     return {
         "format": checkpoint.FORMAT,
         "coevo_version": __version__,
         "method": method_name(cfg),
         "terrain": cfg.terrain,
-        "obs_layout": f"policy[{layout}] design[{len(space.muscle_names) * 3}]",
+        "obs_layout": f"policy[{layout}] design[{len(space.muscle_names) * 3}]"
+        + (f" terrain[{ground}]" if ground else ""),
         "policy_dim": task.obs_dim,
+        "terrain_dim": ground,
         "design_space": {**space.describe(), "params": ",".join(space.params)},
         "basis_sha256": checkpoint.file_sha256(cfg.design.basis) if cfg.design.space == "spectral" else None,
         "config": to_dict(cfg),
     }
+
+
+def terrain_dim(cfg: ExperimentConfig) -> int:
+    """Values of the ``terrain`` observation group the config's envs give (0: the group is off)."""
+    from coevo.sim.terrain import KINDS
+
+    return len(KINDS) + cfg.task.scan_points if terrain_obs(cfg) else 0
+
+
+def obs_groups(cfg: ExperimentConfig) -> list[str]:
+    """The observation groups the actor and the critic read."""
+    return ["policy", "design", *(["terrain"] if terrain_obs(cfg) else [])]
 
 
 def symmetry_cfg(sym: SymmetryConfig) -> dict[str, Any] | None:
@@ -152,7 +167,7 @@ def symmetry_cfg(sym: SymmetryConfig) -> dict[str, Any] | None:
 def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]:
     """rsl-rl's runner dict for a config (a fresh dict each call: the runner mutates it)."""
     t, net, ppo = cfg.train, cfg.train.network, cfg.train.ppo
-    groups = ["policy", "design"]
+    groups = obs_groups(cfg)
     return {
         "num_steps_per_env": t.steps_per_env,
         "save_interval": t.checkpoint_every,
@@ -300,6 +315,7 @@ class _Recorder:
             "learning_rate": rec.learning_rate,
             "action_std": rec.action_std,
             "action_clipped": alg.take_clipped_fraction(),
+            **per_terrain_returns(ep),
         }
         self.writer.append([row])
         if n_ep:
@@ -326,6 +342,20 @@ class _Recorder:
         keep = self.cfg.train.keep_checkpoints - (1 if saving else 0)
         for path in found[: max(len(found) - keep, 0)]:
             path.unlink(missing_ok=True)
+
+
+def per_terrain_returns(episodes: dict[str, torch.Tensor]) -> dict[str, float]:
+    """``return_<kind>``: the mean return of the finished episodes on each terrain kind (NaN where none)."""
+    from coevo.sim.terrain import KINDS
+
+    out = {f"return_{k}": math.nan for k in KINDS}
+    if "terrain" in episodes and len(episodes["terrain"]):
+        kinds = episodes["terrain"].long()
+        for j, k in enumerate(KINDS):
+            mine = kinds == j
+            if mine.any():
+                out[f"return_{k}"] = float(episodes["return"][mine].double().mean())
+    return out
 
 
 def learned_design(alg: Any) -> dict[str, Any]:

@@ -54,6 +54,7 @@ from coevo.search import cluster
 from coevo.search.dispatch import dispatch
 from coevo.search.worker import CandidateWorker, Weights, moments, to_numpy, to_tensors
 from coevo.sim.gait import METRICS as GAIT_METRICS
+from coevo.sim.terrain import KINDS as TERRAIN_KINDS
 
 STATE = "sweep_state.pt"
 STATE_FORMAT = 1
@@ -489,4 +490,5 @@ def _candidate_row(fixed: dict[str, Any], space: DesignSpace, g: int, i: int, z:
         "node": r.get("node", ""),
         "worker": r.get("worker", -1),
         **{f"gait_{k}": (r.get("gait") or {}).get(k, nan) for k in GAIT_METRICS},
+        **{f"return_{k}": (r.get("per_terrain") or {}).get(k, nan) for k in TERRAIN_KINDS},
     }

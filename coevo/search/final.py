@@ -29,6 +29,7 @@ from coevo.rl.train import code_version, config_hash, design_space, run_meta, wi
 from coevo.search.driver import STATE, controller_weights
 from coevo.search.worker import CandidateWorker
 from coevo.sim.gait import METRICS as GAIT_METRICS
+from coevo.sim.terrain import KINDS as TERRAIN_KINDS
 
 UNMODIFIED = "unmodified"
 
@@ -116,6 +117,7 @@ def final(
         "fell_fraction": result["fell_fraction"], "diverged": result["diverged"], "env_steps": result["env_steps"],
         "wall_s": result["wall_s"],
         **{f"gait_{k}": (result.get("gait") or {}).get(k, math.nan) for k in GAIT_METRICS},
+        **{f"return_{k}": result["per_terrain"].get(k, math.nan) for k in TERRAIN_KINDS},
         "code_version": code_version(), "config_hash": config_hash(cfg),
     }  # fmt: skip
     write_part(Location.of(out), "finals", f"{_slug(label)}-seed{seed}", [row])

@@ -128,6 +128,7 @@ class CandidateWorker:
             "length_mean": after["length_mean"],
             "fell_fraction": after["fell_fraction"],
             "gait": after["gait"],
+            "per_terrain": {k: v["return_mean"] for k, v in after["per_terrain"].items()},
             "diverged": int(diverged),
             "clip_l1": float(decoded.clip_l1),
             "triads": decoded.triads[self.space.groups.representatives],

@@ -37,7 +37,15 @@ import numpy as np
 from coevo.config import option
 from coevo.errors import InputError
 from coevo.morphology.triad import MuscleParams
-from coevo.sim.terrain import check_terrain, heights, hfield_slice, place_terrain_geom, varies_per_reset
+from coevo.sim.terrain import (
+    KINDS,
+    heights,
+    hfield_slice,
+    parse_terrain,
+    place_terrain_geom,
+    terrain_spec,
+    varies_per_reset,
+)
 
 log = logging.getLogger("coevo.sim")
 
@@ -73,8 +81,19 @@ class SimConfig:
     seed: int = option(0, "env i draws its terrains from seed + i", ge=0)
 
 
+#: The stream of an env's generator that draws its terrain kind in a mix (its heights keep MyoSuite's stream).
+_KIND_STREAM = 1
+
+
 class SimBatch:
-    """N simulations with per-env designs and terrains, stepped on ``threads`` threads."""
+    """N simulations with per-env designs and terrains, stepped on ``threads`` threads.
+
+    ``terrain`` is one terrain or a mix (:func:`coevo.sim.terrain.parse_terrain`). In a mix each env draws its
+    kind at every reset from the mix's weights, with a generator of its own (seeded from ``seed + i``, a stream
+    apart from the one its heights come from), and gets that kind's height field (MyoSuite's generation for it),
+    terrain geom placement and termination rule (:attr:`knee_rule`). :meth:`pin_kinds` fixes each env's kind
+    instead (evaluation splits its episodes evenly over a mix). One terrain behaves exactly as before mixes.
+    """
 
     #: Fields gathered into (N, ...) arrays after every step.
     FIELDS: ClassVar[tuple[str, ...]] = (
@@ -95,7 +114,9 @@ class SimBatch:
             raise InputError(f"num_envs must be >= 1, got {num_envs}")
         if threads < 1:
             raise InputError(f"threads must be >= 1, got {threads}")
-        self.terrain = check_terrain(terrain)
+        self.mix = parse_terrain(terrain)
+        self.terrain = terrain_spec(self.mix)
+        self.mixed = len(self.mix) > 1
         route_mujoco_warnings()
         self.num_envs = num_envs
         self.params = MuscleParams(model)
@@ -110,20 +131,38 @@ class SimBatch:
         self.datas = [mujoco.MjData(model) for _ in range(num_envs)]
         # One generator per env, seeded seed + i: env i draws the same terrains as MyoSuite's env reset(seed + i).
         self.rngs = [np.random.default_rng(seed + i) for i in range(num_envs)]
+        self.kind_rngs = [np.random.default_rng([seed + i, _KIND_STREAM]) for i in range(num_envs)]
+        first = KINDS.index(next(iter(self.mix)))
+        self.kinds = np.full(num_envs, first)  # each env's terrain kind now, an index into KINDS
+        self._pinned: np.ndarray | None = None
+        self._kind_p = np.array([self.mix.get(k, 0.0) for k in KINDS])
         self.triads = np.ones((num_envs, self.params.n_muscles, 3))
         self.gain = np.broadcast_to(self.params.base_gain, (num_envs, *self.params.base_gain.shape)).copy()
         self.bias = np.broadcast_to(self.params.base_bias, (num_envs, *self.params.base_bias.shape)).copy()
         self._hf, nrow, ncol = hfield_slice(model)
+        self._hf_size = nrow * ncol
         self._hfield_shape = (nrow, ncol)
         self.hfields: np.ndarray | None = None  # (N, nrow*ncol) where terrains are drawn per env and reset
-        if varies_per_reset(self.terrain, self.fixed_terrain):
+        if self.mixed or varies_per_reset(self.terrain, self.fixed_terrain):
             self.hfields = np.zeros((num_envs, nrow * ncol), dtype=model.hfield_data.dtype)
-        # Ground drawn once for all envs (flat, fixed hilly and stairs); per-env ground is loaded with the env's rows.
-        shared = None if self.hfields is not None else heights(self.terrain, None, nrow, ncol, self.fixed_terrain)
+        # Ground that never changes (flat, fixed hilly and stairs) is drawn once per kind.
+        self._fixed_ground = {
+            k: heights(k, None, nrow, ncol) for k in self.mix if not varies_per_reset(k, self.fixed_terrain)
+        }
+        # Each kind's terrain geom placement (shown or hidden below the floor), loaded with an env in a mix.
+        self._geom = model.geom("terrain").id
+        self._placement = {}
+        for k in self.mix:
+            probe = copy.copy(model)
+            place_terrain_geom(probe, k)
+            g = self._geom
+            self._placement[k] = (probe.geom_pos[g].copy(), probe.geom_rgba[g].copy(), int(probe.geom_contype[g]),
+                                  int(probe.geom_conaffinity[g]))  # fmt: skip
         for m in self._models:
-            if shared is not None:
-                m.hfield_data[self._hf] = shared
-            place_terrain_geom(m, self.terrain)
+            if self.hfields is None:
+                m.hfield_data[self._hf] = self._fixed_ground[self.terrain]
+            place_terrain_geom(m, next(iter(self.mix)))
+        self._placed = [first] * len(self._models)  # the kind whose placement each thread model holds
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
 
     def close(self) -> None:
@@ -141,8 +180,53 @@ class SimBatch:
             m.actuator_biasprm[:] = self.bias[i]
             if self.hfields is not None:
                 m.hfield_data[self._hf] = self.hfields[i]
+            if self.mixed and self._placed[c] != self.kinds[i]:
+                g = self._geom
+                pos, rgba, contype, conaffinity = self._placement[KINDS[self.kinds[i]]]
+                m.geom_pos[g], m.geom_rgba[g], m.geom_contype[g], m.geom_conaffinity[g] = (
+                    pos,
+                    rgba,
+                    contype,
+                    conaffinity,
+                )
+                self._placed[c] = int(self.kinds[i])
             self._loaded[c] = i
         return m
+
+    @property
+    def hfield_shape(self) -> tuple[int, int]:
+        """Rows and columns of the height field."""
+        return self._hfield_shape
+
+    def ground_data(self, env_ids: np.ndarray) -> np.ndarray:
+        """(len, nrow*ncol) the height-field data each of ``env_ids`` stands on."""
+        if self.hfields is not None:
+            return self.hfields[env_ids]
+        return np.broadcast_to(self._fixed_ground[self.terrain], (len(env_ids), self._hf_size))
+
+    @property
+    def knee_rule(self) -> np.ndarray:
+        """(N,) bool: the envs on a terrain (not flat walking), where the terrains' knee-height rule ends episodes."""
+        return self.kinds != KINDS.index("walk")
+
+    def kind_names(self, env_ids: np.ndarray | None = None) -> list[str]:
+        """The terrain kind of each env (of ``env_ids``) now."""
+        kinds = self.kinds if env_ids is None else self.kinds[env_ids]
+        return [KINDS[k] for k in kinds]
+
+    def pin_kinds(self, kinds: list[str] | None) -> None:
+        """From the next reset env i stands on ``kinds[i]`` (each a kind of the mix); ``None``: drawn again."""
+        if kinds is None:
+            self._pinned = None
+            return
+        if len(kinds) != self.num_envs or any(k not in self.mix for k in kinds):
+            raise InputError(f"pin_kinds: {self.num_envs} kinds of the mix {self.terrain} needed, got {kinds!r}")
+        self._pinned = np.array([KINDS.index(k) for k in kinds])
+
+    def reseed(self, seed: int) -> None:
+        """Env i draws its terrains (and in a mix its kinds) from ``seed + i`` again, as if built with that seed."""
+        self.rngs = [np.random.default_rng(seed + i) for i in range(self.num_envs)]
+        self.kind_rngs = [np.random.default_rng([seed + i, _KIND_STREAM]) for i in range(self.num_envs)]
 
     def hfield(self, i: int) -> np.ndarray:
         """Env ``i``'s height field (nrow*ncol,)."""
@@ -163,8 +247,16 @@ class SimBatch:
     def reset(self, env_ids: np.ndarray, keyframe: int) -> None:
         """New terrain draw and the keyframe state, as MyoSuite's reset (then a forward pass and mj_step1)."""
         for i in env_ids:
+            if self.mixed:
+                if self._pinned is not None:
+                    self.kinds[i] = self._pinned[i]
+                else:
+                    self.kinds[i] = self.kind_rngs[i].choice(len(KINDS), p=self._kind_p)
             if self.hfields is not None:
-                self.hfields[i] = heights(self.terrain, self.rngs[i], *self._hfield_shape, self.fixed_terrain)
+                kind = KINDS[self.kinds[i]]
+                fixed = self._fixed_ground.get(kind)
+                self.hfields[i] = fixed if fixed is not None else heights(kind, self.rngs[i], *self._hfield_shape,
+                                                                         self.fixed_terrain)  # fmt: skip
                 self._loaded[self._chunk_of[i]] = -1
             mujoco.mj_resetDataKeyframe(self.model(i), self.datas[i], keyframe)
         self.refresh(env_ids)  # the first physics step's first half, at the reset state

@@ -160,10 +160,17 @@ class Mirror:
         return design[..., self._design_index]
 
     def observations(self, obs: TensorDict) -> TensorDict:
-        """Mirror every group of an observation batch (``policy``, ``design``)."""
+        """Mirror every group of an observation batch (``policy``, ``design``, ``terrain``).
+
+        The ``terrain`` group is its own mirror: the kind does not change, and the scan runs along the walking
+        direction through the pelvis, which the reflection keeps (exact for walk, hilly and stair, whose ground is
+        the same across the lateral axis; for rough, the mirrored scan would lie on the mirrored ground).
+        """
         out = {"policy": self.policy(obs["policy"])}
         if "design" in obs.keys():
             out["design"] = self.design(obs["design"])
+        if "terrain" in obs.keys():
+            out["terrain"] = obs["terrain"]
         return TensorDict(out, batch_size=obs.batch_size, device=obs.device)
 
 

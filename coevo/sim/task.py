@@ -60,6 +60,11 @@ class TaskConfig:
     random_terrain_scale: bool = option(
         False, "hilly/stair: draw the terrain scale per reset (MyoSuite 'fixed' = false)"
     )
+    terrain_obs: bool | None = option(
+        None, "the terrain observation group (kind one-hot, height scan ahead); null: on for a mix, off for one terrain"
+    )
+    scan_points: int = option(8, "height scan: points ahead of the pelvis along the walking direction", ge=1)
+    scan_spacing: float = option(0.2, "height scan: metres between its points (the first this far ahead)", gt=0)
     reward: RewardWeights = section(RewardWeights)
 
 
@@ -120,13 +125,21 @@ class WalkTask:
         obs[:, at["act"]] = s["act"]
         return obs, {"com_vel": com_vel, "height": com[:, 2], "feet": feet, "phase": phase}
 
-    def terminated(self, s: dict[str, np.ndarray], q: dict[str, np.ndarray]) -> np.ndarray:
-        """Falls (COM low), tilt (root x-axis turned), and on terrains the knee condition; (N,) bool."""
+    def terminated(
+        self, s: dict[str, np.ndarray], q: dict[str, np.ndarray], knee: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Falls (COM low), tilt (root x-axis turned), and on terrains the knee condition; (N,) bool.
+
+        ``knee`` (N,) bool says which envs the knee condition applies to (a mix: those not on flat ground);
+        by default all on a terrain, none on flat walking.
+        """
         quat = s["qpos"][:, 3:7]
         r00 = 1.0 - 2.0 * (quat[:, 2] ** 2 + quat[:, 3] ** 2)  # MuJoCo keeps the quaternion normalised
         done = (q["height"] < self.cfg.min_height) | (np.abs(r00) > self.cfg.max_rot)
-        if self.terrain != "walk":
+        if knee is None and self.terrain != "walk":
             done |= q["height"] - q["feet"].mean(axis=1) < self.cfg.knee_height
+        elif knee is not None and knee.any():
+            done |= knee & (q["height"] - q["feet"].mean(axis=1) < self.cfg.knee_height)
         return done
 
     def reward_terms(

@@ -4,7 +4,11 @@ Observation groups (a ``TensorDict``):
 
 - ``policy``: MyoSuite's 403-value walking observation (see :data:`coevo.sim.task.OBS_KEYS`);
 - ``design``: the body the env carries, the per-muscle triads (σ, ν, κ) as (θ − 1) / max(hi − 1, 1 − lo) of
-  each parameter's box (240 values in [-1, 1], 0 = the unmodified body).
+  each parameter's box (240 values in [-1, 1], 0 = the unmodified body);
+- ``terrain`` (``task.terrain_obs``; on for a mix of terrains): the env's terrain kind as a one-hot over walk,
+  rough, hilly, stair, then a height scan: the ground's height, relative to the pelvis, at ``task.scan_points``
+  points ``task.scan_spacing`` apart straight ahead of the pelvis (along the walking direction, world −y), read
+  from the env's own height field (flat walking: the floor at z = 0). 4 + 8 values by default.
 
 ``step`` returns rewards (N,), dones (N,) and ``extras`` with ``time_outs`` (N,) and ``log``: per finished
 episode its return, length and summed reward terms (``Episode/...``), and the count of diverged simulations
@@ -39,6 +43,7 @@ from coevo.sim.designs import DesignSource
 from coevo.sim.mirror import Mirror
 from coevo.sim.myoleg import load_model
 from coevo.sim.task import RewardWeights, TaskConfig, WalkTask
+from coevo.sim.terrain import KINDS, ground_height
 
 # Scales the design observation so that the unmodified body is 0 and the box fits in [-1, 1].
 _DESIGN_SCALE = np.maximum(UPPER - 1.0, 1.0 - LOWER)
@@ -78,13 +83,19 @@ class MyoLegVecEnv(VecEnv):
             raise InputError(
                 f"task.reset_keyframe {self.task_cfg.reset_keyframe}: the model has {model.nkey} keyframes"
             )
-        self.task = WalkTask(model, self.task_cfg, terrain)
+        self.task = WalkTask(model, self.task_cfg, self.batch.terrain)
+        self.terrain = self.batch.terrain  # canonical: a terrain's name, or a mix as walk:0.5+stair:0.5
+        on = self.task_cfg.terrain_obs
+        self.terrain_obs = self.batch.mixed if on is None else bool(on)
+        self._scan_ahead = self.task_cfg.scan_spacing * np.arange(1, self.task_cfg.scan_points + 1)
+        self._pelvis = model.body("pelvis").id
+        self._hf_size = model.hfield_size[model.hfield("terrain").id].copy()
         self.muscle_names = self.batch.params.muscle_names
         self.num_envs = self.sim_cfg.num_envs
         self.num_actions = model.nu
         self.max_episode_length = self.task_cfg.max_episode_steps
         self.device = device
-        self.cfg = {"terrain": terrain, "sim": self.sim_cfg, "task": self.task_cfg}
+        self.cfg = {"terrain": self.terrain, "sim": self.sim_cfg, "task": self.task_cfg}
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
         self._next_designs = np.ones((self.num_envs, model.nu, 3))
         self._return = np.zeros(self.num_envs)
@@ -130,7 +141,37 @@ class MyoLegVecEnv(VecEnv):
 
     def reseed(self, seed: int) -> None:
         """Env i draws its terrains from ``seed + i`` again, as if built with that seed (from the next reset)."""
-        self.batch.rngs = [np.random.default_rng(seed + i) for i in range(self.num_envs)]
+        self.batch.reseed(seed)
+
+    # -- the terrain group ---------------------------------------------------------------------------------
+    @property
+    def terrain_dim(self) -> int:
+        """Values of the ``terrain`` observation group (0 when it is off)."""
+        return len(KINDS) + len(self._scan_ahead) if self.terrain_obs else 0
+
+    def terrain_observation(self, state: dict[str, np.ndarray], env_ids: np.ndarray | None = None) -> np.ndarray:
+        """The ``terrain`` group (len, terrain_dim) of ``env_ids`` (default all) from their gathered ``state``."""
+        ids = np.arange(self.num_envs) if env_ids is None else np.asarray(env_ids)
+        pelvis = state["xpos"][:, self._pelvis]
+        xy = np.stack([np.broadcast_to(pelvis[:, :1], (len(ids), len(self._scan_ahead))),
+                       pelvis[:, 1:2] - self._scan_ahead[None]], axis=-1)  # fmt: skip
+        ground = ground_height(self.batch.ground_data(ids), self.batch.knee_rule[ids], xy, self._hf_size, 0.0,
+                               self.batch.hfield_shape)  # fmt: skip
+        onehot = np.zeros((len(ids), len(KINDS)))
+        onehot[np.arange(len(ids)), self.batch.kinds[ids]] = 1.0
+        return np.concatenate([onehot, ground - pelvis[:, 2:3]], axis=1).astype(np.float32)
+
+    def start_state(self, state: dict[str, np.ndarray], env_ids: np.ndarray) -> np.ndarray:
+        """s0 as the design policy sees it: the policy observation at the reset, then the terrain group if on."""
+        s0, _ = self.task.observe(state, np.zeros(len(env_ids)))
+        if self.terrain_obs:
+            s0 = np.concatenate([s0, self.terrain_observation(state, env_ids)], axis=1)
+        return s0
+
+    @property
+    def start_state_dim(self) -> int:
+        """Values of :meth:`start_state` per env."""
+        return self.task.obs_dim + self.terrain_dim
 
     @property
     def designs(self) -> np.ndarray:
@@ -157,7 +198,7 @@ class MyoLegVecEnv(VecEnv):
             # (a forward pass, no new terrain draw), exactly as if it had been set before the reset.
             self.batch.set_designs(np.ones((len(ids), self.num_actions, 3)), ids)
             self.batch.reset(ids, self.task_cfg.reset_keyframe)
-            s0, _ = self.task.observe(self.batch.gather(ids), np.zeros(len(ids)))
+            s0 = self.start_state(self.batch.gather(ids), ids)
             self.set_designs(self.design_source.next_designs(ids, s0), ids)  # checks shape and box
             self.batch.set_designs(self._next_designs[ids], ids)
             self.batch.refresh(ids)
@@ -173,14 +214,13 @@ class MyoLegVecEnv(VecEnv):
     def _observe(self) -> TensorDict:
         state = self.batch.gather()
         obs, _ = self.task.observe(state, self.episode_length_buf.cpu().numpy())
-        return self._group(obs)
+        return self._group(obs, self.terrain_observation(state) if self.terrain_obs else None)
 
-    def _group(self, obs: np.ndarray) -> TensorDict:
-        return TensorDict(
-            {"policy": torch.as_tensor(obs, device=self.device), "design": self._design_obs},
-            batch_size=[self.num_envs],
-            device=self.device,
-        )
+    def _group(self, obs: np.ndarray, terrain: np.ndarray | None) -> TensorDict:
+        groups = {"policy": torch.as_tensor(obs, device=self.device), "design": self._design_obs}
+        if terrain is not None:
+            groups["terrain"] = torch.as_tensor(terrain, device=self.device)
+        return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
 
     def _check_actions(self, actions: torch.Tensor | np.ndarray) -> np.ndarray:
         a = actions.detach().cpu().numpy() if isinstance(actions, torch.Tensor) else np.asarray(actions)
@@ -209,7 +249,7 @@ class MyoLegVecEnv(VecEnv):
             for k in state:
                 state[k][diverged] = 0.0
         obs, quantities = self.task.observe(state, steps)
-        terminated = self.task.terminated(state, quantities) & ~diverged
+        terminated = self.task.terminated(state, quantities, self.batch.knee_rule) & ~diverged
         terms = self.task.reward_terms(state, quantities, terminated)
         reward = np.where(diverged, 0.0, self.task.reward(terms))
         time_outs = (steps >= self.max_episode_length) & ~terminated & ~diverged
@@ -219,6 +259,7 @@ class MyoLegVecEnv(VecEnv):
         for k, v in terms.items():
             self._terms[k] += np.where(diverged, 0.0, v) if diverged.any() else v
         log: dict[str, torch.Tensor] = {"Sim/diverged": torch.tensor(float(diverged.sum()))}
+        terrain = self.terrain_observation(state) if self.terrain_obs else None
         done_ids = np.flatnonzero(dones)
         if len(done_ids):
             if self.design_source is not None:
@@ -228,13 +269,17 @@ class MyoLegVecEnv(VecEnv):
             log["Episode/return"] = torch.as_tensor(self._return[done_ids])
             log["Episode/length"] = torch.as_tensor(steps[done_ids].astype(float))
             log["Episode/fell"] = torch.as_tensor(terminated[done_ids].astype(float))
+            log["Episode/terrain"] = torch.as_tensor(self.batch.kinds[done_ids].astype(float))  # an index of KINDS
             for k, v in self._terms.items():
                 log[f"Episode/{k}"] = torch.as_tensor(v[done_ids])
             self._reset_envs(done_ids)
-            fresh_obs, _ = self.task.observe(self.batch.gather(done_ids), np.zeros(len(done_ids)))
+            fresh = self.batch.gather(done_ids)
+            fresh_obs, _ = self.task.observe(fresh, np.zeros(len(done_ids)))
             obs[done_ids] = fresh_obs
+            if terrain is not None:
+                terrain[done_ids] = self.terrain_observation(fresh, done_ids)
         self.diverged_total += int(diverged.sum())
-        self._obs = self._group(obs)
+        self._obs = self._group(obs, terrain)
         extras = {
             "time_outs": torch.as_tensor(time_outs, device=self.device),
             "log": log,
