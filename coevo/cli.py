@@ -269,7 +269,12 @@ def cmd_bench(args: argparse.Namespace) -> None:
         from coevo.sim.bench import run_sim_bench
 
         figures, text = run_sim_bench(
-            envs=args.envs, threads=args.threads, seconds=args.seconds, task=args.task, rounds=args.rounds or 3
+            envs=args.envs,
+            threads=args.threads,
+            seconds=args.seconds,
+            task=args.task,
+            rounds=args.rounds or 3,
+            mix=args.mix,
         )
     _emit(args, figures, text)
 
@@ -325,6 +330,14 @@ def _body(args: argparse.Namespace, ctl: Any) -> tuple[Any, str, Any]:
 
     if args.design and args.z:
         raise ConfigError("give --design FILE or --z, not both")
+    if args.design == "policy":  # eval: the design policy picks each episode's body from its start state
+        if ctl.design_policy is None:
+            raise ConfigError(f"--design policy: {ctl.path} has no design policy")
+        return None, "design policy per episode", None
+    if args.design == "policy":  # eval: the design policy picks each episode's body from its start state
+        if ctl.design_policy is None:
+            raise ConfigError(f"--design policy: {ctl.path} has no design policy")
+        return None, "design policy per episode", None
     if args.design:
         return design_from_file(args.design, ctl.space), args.design, None
     z = _parse_z(args.z, ctl.space.dim) if args.z else ctl.default_z()
@@ -370,6 +383,8 @@ def cmd_render(args: argparse.Namespace) -> None:
     terrain = check_terrain(args.terrain) if args.terrain else None
     ctl = load_controller(args.checkpoint)
     triads, source, _ = _body(args, ctl)
+    if triads is None:
+        raise ConfigError("--design policy picks a body per episode: coevo eval takes it, render needs one body")
     terrain = terrain or ctl.cfg.terrain
     out = args.out or str(Path(ctl.path).parent / f"render-{terrain}-seed{args.seed}.mp4")
     result = render(ctl, triads, terrain, out, args.seconds, args.fps, args.width, args.height, args.seed)
@@ -393,6 +408,8 @@ def cmd_eval(args: argparse.Namespace) -> None:
     ctl = load_controller(args.checkpoint)
     terrain = terrain or ctl.cfg.terrain
     triads, source, z = _body(args, ctl)
+    if triads is None and args.in_myosuite:
+        raise ConfigError("--in-myosuite needs one body: give --design FILE or --z, not --design policy")
     run = evaluate_in_myosuite if args.in_myosuite else evaluate
     kwargs = {} if args.in_myosuite else {"threads": ctl.cfg.sim.threads}
     result = run(ctl, triads, terrain, args.episodes, args.seed, **kwargs)
@@ -516,7 +533,8 @@ def _body_args(p: argparse.ArgumentParser) -> None:
         help="a checkpoint file, a run folder (its newest checkpoint; a sweep's shared/), or a shipped controller "
         "by name (coevo/models/: sde, fixed)",
     )
-    p.add_argument("--design", help="JSON file with 'z' (learned_design.json, best_design.json) or per-muscle 'triads'")
+    p.add_argument("--design", help="JSON file with 'z' (learned_design.json, best_design.json) or per-muscle "
+                   "'triads'; eval: 'policy', the design policy's mean body at each episode's start state")  # fmt: skip
     p.add_argument("--z", help="latent design values separated by commas")
     p.add_argument(
         "--terrain",
@@ -637,6 +655,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
     g.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
     g.add_argument("--task", default="walk", help="terrain of the VecEnv")
+    g.add_argument("--mix", default="walk:1+rough:1+hilly:1+stair:1",
+                   help="mixed-terrain rows: each terrain of this mix alone, then mixed (a name: none)")  # fmt: skip
     g = p.add_argument_group("train (the config's sim, task and train sections: --config, --set)")
     g.add_argument("--iterations", type=int, default=4, help="measured iterations per round (after one warm-up)")
     g.add_argument("--naive-envs", type=int, default=16, help="MyoSuite envs of the naive loop")

@@ -270,6 +270,10 @@ def test_bench_json():
     assert {"raw mj_step (same bodies)", "MyoSuite env.step", "coevo VecEnv"} <= whats
     assert all(r["physics_steps_per_s"] > 0 and r["physics_steps_per_cpu_s"] > 0 for r in fig["rows"])
     assert set(fig["ratios"]["2"]) >= {"vecenv_1thread_over_raw", "vecenv_threads_speedup", "vecenv_over_myosuite"}
+    # The mixed-terrain rows: each terrain of the mix alone and the mix, compared with the slowest alone.
+    assert {f"coevo VecEnv on {k}" for k in ("walk", "rough", "hilly", "stair")} | {"coevo VecEnv on the mix"} <= whats
+    mixing = fig["mixing"]
+    assert mixing["slowest"] in ("walk", "rough", "hilly", "stair") and mixing["mix_over_slowest"] > 0
 
 
 def test_reward_weights_come_from_the_config():

@@ -188,3 +188,27 @@ def test_a_sweep_over_a_mix_scores_each_body_on_every_terrain(small_basis_file, 
     per = cand[[f"return_{k}" for k in KINDS]]
     assert per.notna().all().all()  # one episode on each terrain per candidate
     np.testing.assert_allclose(cand.fitness, per.mean(axis=1))  # the split is even: fitness is their mean
+
+
+def test_the_design_policy_picks_a_body_per_terrain(small_basis_file, tmp_path):
+    from test_train import TINY
+
+    from coevo.rl.evaluate import design_per_terrain, evaluate, load_controller
+    from coevo.rl.train import train
+
+    cfg = load("default", [*TINY, f"design.basis={small_basis_file}", f"terrain={MIX}", "train.iterations=3",
+                           "sim.num_envs=8", "train.design_policy.learning_rate=0.05"])  # fmt: skip
+    train(cfg, tmp_path / "run")
+    ctl = load_controller(tmp_path / "run")
+    bodies = design_per_terrain(ctl, list(KINDS))
+    assert set(bodies) == set(KINDS) and all(b["triads"].shape == (80, 3) for b in bodies.values())
+    zs = np.array([bodies[k]["z"] for k in KINDS])
+    assert np.abs(zs - zs.mean(0)).max() > 0  # the terrain group reaches the design policy: bodies differ
+    # Evaluated with the policy's bodies: each episode's body is the one of its start state, the same per kind
+    # on the fixed grounds (rough's ground ahead, and so its body, changes with every draw).
+    result = evaluate(ctl, None, ctl.cfg.terrain, episodes=4, seed=0)
+    for e in result["per_episode"]:
+        if e["terrain"] != "rough":
+            np.testing.assert_allclose(e["z"], bodies[e["terrain"]]["z"], atol=1e-5)
+    assert main(["eval", str(tmp_path / "run"), "--design", "policy", "--episodes", "4"]) == 0
+    assert main(["render", str(tmp_path / "run"), "--design", "policy"]) == 2

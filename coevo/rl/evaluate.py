@@ -58,6 +58,54 @@ class Controller:
         return self.design_policy.mode().numpy().astype(float)
 
 
+class PolicyBodies:
+    """A design source giving each episode the design policy's mean body at that episode's start state.
+
+    With the ``terrain`` group in s0 (a run over a mix), that is the body the policy picks for the ground it sees.
+    """
+
+    def __init__(self, controller: Controller) -> None:
+        if controller.design_policy is None:
+            raise InputError(f"{controller.path}: no design policy to choose bodies (give --design or --z)")
+        self.controller = controller
+        self.latents: dict[int, np.ndarray] = {}  # each env's latest body, by env
+
+    @torch.no_grad()
+    def next_designs(self, env_ids: np.ndarray, s0: np.ndarray) -> np.ndarray:
+        """The policy's mean body per start state."""
+        policy = self.controller.design_policy
+        z = policy.to_latent(policy.mean(torch.as_tensor(s0, dtype=torch.float32))).numpy().astype(float)
+        for i, zi in zip(env_ids, z, strict=True):
+            self.latents[int(i)] = zi
+        return self.controller.space.decode(z).triads
+
+    def episodes_ended(self, *args: Any) -> None:
+        """Nothing to learn."""
+
+
+def design_per_terrain(controller: Controller, kinds: list[str], envs: int = 4, seed: int = 0) -> dict[str, Any]:
+    """The design policy's mean body on each terrain kind: its latent and per-muscle triads, over ``envs`` starts.
+
+    Each kind's start states come from ``envs`` resets on that ground (seeded ``seed + i``), with the terrain group
+    the controller reads; the latent is the mean over them of the policy's mean at each s0.
+    """
+    from coevo.experiment import terrain_obs
+
+    out = {}
+    task = dataclasses.replace(controller.cfg.task, terrain_obs=terrain_obs(controller.cfg))
+    for kind in kinds:
+        env = MyoLegVecEnv(kind, SimConfig(num_envs=envs, threads=1, seed=seed), task)
+        try:
+            source = PolicyBodies(controller)
+            ids = np.arange(envs)
+            source.next_designs(ids, env.start_state(env.batch.gather(ids), ids))
+        finally:
+            env.close()
+        z = np.mean([source.latents[i] for i in range(envs)], axis=0)
+        out[kind] = {"z": z, "triads": controller.space.decode(z).triads}
+    return out
+
+
 def build_models(cfg: ExperimentConfig) -> tuple[MLPModel, MLPModel]:
     """A fresh actor and critic of the config's networks over MyoLeg's ``policy`` and ``design`` groups."""
     from coevo.rl.train import obs_groups, runner_config, terrain_dim
@@ -131,7 +179,7 @@ def _summary(episodes: list[dict[str, Any]], diverged: int) -> dict[str, Any]:
 
 def evaluate(
     controller: Controller,
-    triads: np.ndarray,
+    triads: np.ndarray | None,
     terrain: str,
     episodes: int = 8,
     seed: int = 0,
@@ -142,10 +190,12 @@ def evaluate(
     """E deterministic episodes of ``controller`` on the body ``triads``: return, length, falls and gait metrics.
 
     Per episode and as means over them (``gait``: :func:`coevo.sim.gait.gait_metrics`), and per terrain
-    (``per_terrain``). On a mix of terrains the episodes are split over its terrains in proportion to their weights
-    (:func:`coevo.sim.terrain.even_split`), not drawn, so every evaluation meets the same grounds. ``env`` (E envs
-    on ``terrain``) is reused instead of building one, e.g. by a sweep worker for every candidate: it is reseeded
-    and given the body, so the episodes are those a fresh env would run.
+    (``per_terrain``). ``triads`` None: each episode's body is the design policy's mean at its start state
+    (:class:`PolicyBodies`; its latent is in the episode's ``z``). On a mix of terrains the episodes are split over
+    its terrains in proportion to their weights (:func:`coevo.sim.terrain.even_split`), not drawn, so every
+    evaluation meets the same grounds. ``env`` (E envs on ``terrain``) is reused instead of building one, e.g. by a
+    sweep worker for every candidate: it is reseeded and given the body, so the episodes are those a fresh env
+    would run.
     """
     from coevo.experiment import terrain_obs
     from coevo.sim.terrain import even_split, parse_terrain
@@ -157,13 +207,17 @@ def evaluate(
     mix = parse_terrain(terrain)
     kinds = even_split(mix, episodes) if len(mix) > 1 else None
     own = env is None
+    source = PolicyBodies(controller) if triads is None else None
     if own:
         env = MyoLegVecEnv(terrain, SimConfig(num_envs=episodes, threads=threads, seed=seed), task, designs=triads)
     elif env.num_envs != episodes:
         raise ValueError(f"an evaluation env of {env.num_envs} envs cannot run {episodes} episodes")
     env.batch.pin_kinds(kinds)
     env.reseed(seed)
-    env.set_designs(triads, now=True)
+    if source is not None:
+        env.set_design_source(source)  # resets every env: each takes its body from its own start state
+    else:
+        env.set_designs(triads, now=True)
     finished: dict[int, dict[str, Any]] = {}
     diverged = 0
     obs = env.get_observations()
@@ -189,12 +243,15 @@ def evaluate(
                         "length": float(log["Episode/length"][j]),
                         "fell": float(log["Episode/fell"][j]),
                         "gait": gait_metrics(traces[i]),
+                        **({"z": source.latents[int(i)].tolist()} if source is not None else {}),
                     }
             if len(finished) == episodes:
                 break
     finally:
         if own:
             env.close()
+        elif source is not None:
+            env.set_design_source(None)
     return _summary([finished[i] for i in sorted(finished)], diverged)
 
 
@@ -243,7 +300,7 @@ def evaluate_in_myosuite(
 
 
 def record_evaluation(
-    controller: Controller, result: dict[str, Any], triads: np.ndarray, z: np.ndarray | None
+    controller: Controller, result: dict[str, Any], triads: np.ndarray | None, z: np.ndarray | None
 ) -> Location:
     """Write ``result``'s episodes as rows of the ``evaluations`` table in the checkpoint's run folder.
 
@@ -273,11 +330,16 @@ def record_evaluation(
         gait = e.get("gait") or {}
         rows.append({
             **shared, "episode": k, "episode_seed": int(e["seed"]), "terrain_kind": e["terrain"],
+            **({"z": e["z"]} if "z" in e else {}),
             "return": e["return"], "length": e["length"],
             "fell": e["fell"], "diverged": int(result["diverged"]) if k == 0 else 0,
             **{f"gait_{m}": float(gait.get(m, nan)) for m in GAIT_METRICS},
         })  # fmt: skip
-    body = hashlib.sha1(np.ascontiguousarray(triads, dtype=float).tobytes()).hexdigest()[:8]
+    body = (
+        "adaptive"
+        if triads is None
+        else hashlib.sha1(np.ascontiguousarray(triads, dtype=float).tobytes()).hexdigest()[:8]
+    )
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     name = f"{stamp}-it{controller.iteration}-{result['terrain']}-seed{result['per_episode'][0]['seed']}-{body}"
     return write_part(run, "evaluations", name, rows)

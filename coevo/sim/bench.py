@@ -25,7 +25,7 @@ from coevo.errors import InputError
 from coevo.morphology.triad import LOWER, UPPER, MuscleParams
 from coevo.sim.myoleg import load_model
 from coevo.sim.task import TaskConfig
-from coevo.sim.terrain import TERRAINS, apply_terrain, check_terrain
+from coevo.sim.terrain import TERRAINS, apply_terrain, check_terrain, parse_terrain, terrain_spec
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
 
 
@@ -155,13 +155,17 @@ def run_sim_bench(
     seconds: float = 2.0,
     task: str = "walk",
     rounds: int = 3,
+    mix: str = "walk:1+rough:1+hilly:1+stair:1",
 ) -> tuple[dict, str]:
     """Measure every row, return (figures, printable table).
 
     Every row is measured ``rounds`` times, interleaved, and keeps its best: the run least disturbed by whatever
-    else the machine is doing.
+    else the machine is doing. The mixed-terrain rows run the VecEnv (16 envs, the most threads) on each terrain of
+    ``mix`` alone and on the mix itself (its terrain observation group on), for the cost of mixing against the
+    slowest of its terrains.
     """
     check_terrain(task)
+    mix_parts = list(parse_terrain(mix))
     if any(n < 1 for n in envs) or any(t < 1 for t in threads) or seconds <= 0 or rounds < 1:
         raise InputError("--envs, --threads and --rounds must be >= 1 and --seconds > 0")
     torch.set_num_threads(1)
@@ -173,6 +177,15 @@ def run_sim_bench(
             ("mujoco.batch.Batch (physics only)", 16, t, lambda t=t: bench_mujoco_batch(task, 16, t, seconds))
             for t in threads
         ],
+        *[
+            (f"coevo VecEnv on {k}", 16, max(threads), lambda k=k: bench_vecenv(k, 16, max(threads), seconds))
+            for k in (mix_parts if len(mix_parts) > 1 else [])
+        ],  # fmt: skip
+        *(
+            [("coevo VecEnv on the mix", 16, max(threads), lambda: bench_vecenv(mix, 16, max(threads), seconds))]
+            if len(mix_parts) > 1
+            else []
+        ),  # fmt: skip
     ]
     best: dict[tuple[str, int, int], Rate] = {}
     for r in range(rounds):
@@ -204,8 +217,15 @@ def run_sim_bench(
         }
         for n in envs
     }
+    mixing = None
+    if len(mix_parts) > 1:
+        alone = {k: best[(f"coevo VecEnv on {k}", 16, max(threads))].wall for k in mix_parts}
+        slowest = min(alone, key=alone.get)
+        mixed = best[("coevo VecEnv on the mix", 16, max(threads))].wall
+        mixing = {"mix": terrain_spec(mix), "slowest": slowest, "mix_over_slowest": mixed / alone[slowest]}
     machine = f"{platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.system()}"
     figures = {
+        "mixing": mixing,
         "task": task,
         "machine": machine,
         "seconds": seconds,
@@ -233,5 +253,10 @@ def run_sim_bench(
             f"  N={n:>3}: {r['vecenv_1thread_over_raw']:.2f}; {r['vecenv_per_cpu_over_raw']:.2f}; "
             f"{r['vecenv_over_raw_same_threads']:.2f}; {r['vecenv_1thread_over_myosuite']:.2f} and "
             f"{r['vecenv_over_myosuite']:.2f}; ×{r['vecenv_threads_speedup']:.2f}"
+        )
+    if mixing is not None:
+        lines.append(
+            f"mixed terrains ({mixing['mix']}): {mixing['mix_over_slowest']:.3f} × the slowest alone "
+            f"({mixing['slowest']}), 16 envs, {max(threads)} threads"
         )
     return figures, "\n".join(lines)
