@@ -177,3 +177,21 @@ def mean_bodies(finals: pd.DataFrame, muscle_names: list[str]) -> dict[str, dict
             out[f"{name} on {terrain}"] = {g: {p: float(np.mean([b[g][p] for b in bodies])) for p in bodies[0][g]}
                                            for g in bodies[0]}  # fmt: skip
     return out
+
+
+def terrain_bodies(bodies: dict[str, dict[str, Any]], muscle_names: list[str]) -> pd.DataFrame:
+    """How far apart a design policy's bodies per terrain are (:func:`coevo.rl.evaluate.design_per_terrain`).
+
+    One row per pair of terrains: the latent distance ‖z_a − z_b‖, and per parameter the mean over muscles of
+    |θ_a − θ_b| (multipliers) with the muscle group that differs most.
+    """
+    rows = []
+    for a, b in itertools.combinations(list(bodies), 2):
+        ta, tb = bodies[a]["triads"], bodies[b]["triads"]
+        diff = np.abs(ta - tb)
+        row = {"a": a, "b": b, "latent_distance": float(np.linalg.norm(bodies[a]["z"] - bodies[b]["z"]))}
+        for j, p in enumerate(("sigma", "nu", "kappa")):
+            row[f"mean_abs_d{p}"] = float(diff[:, j].mean())
+            row[f"most_{p}"] = muscle_names[int(diff[:, j].argmax())]
+        rows.append(row)
+    return pd.DataFrame(rows)

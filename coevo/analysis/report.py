@@ -325,6 +325,43 @@ def _comparison(root: Location, runs: pd.DataFrame, section: StudySection, out: 
     )
 
 
+def _adaptive(trains: Sequence[Run], out: Path, missing: list[str]) -> StudySection | None:
+    """Runs whose design policy sees the terrain: its mean body per terrain kind (radars) and how far apart."""
+    from coevo.analysis.comparison import terrain_bodies
+    from coevo.experiment import terrain_obs
+    from coevo.rl.evaluate import design_per_terrain, load_controller
+    from coevo.sim.terrain import KINDS, parse_terrain
+
+    section = StudySection("adaptive bodies", {}, {}, {})
+    designs: dict[str, dict[str, dict[str, float]]] = {}
+    tables = []
+    for run in trains:
+        if run.checkpoint is None:
+            continue
+        try:
+            ctl = load_controller(run.checkpoint)
+        except InputError as err:
+            missing.append(f"{run.label}: adaptive bodies: {err}")
+            continue
+        if ctl.design_policy is None or not terrain_obs(ctl.cfg):
+            continue
+        kinds = list(parse_terrain(ctl.cfg.terrain)) if len(parse_terrain(ctl.cfg.terrain)) > 1 else list(KINDS)
+        bodies = design_per_terrain(ctl, kinds)
+        names = list(ctl.space.muscle_names)
+        for kind, body in bodies.items():
+            designs[f"{run.label}: {kind}"] = ctl.space.summary(body["z"])["groups"]
+        tables.append(terrain_bodies(bodies, names).assign(run=run.label))
+    if not tables:
+        return None
+    section.figures["study terrain bodies"] = figures.radar_grid(designs, out / "terrain-bodies.png")
+    section.captions["study terrain bodies"] = (
+        "Adaptive bodies: the design policy's mean body on each terrain (its start states on that ground, the "
+        "terrain group included), σ, ν and κ per muscle group."
+    )
+    section.tables["study terrain bodies"] = pd.concat(tables, ignore_index=True)
+    return section
+
+
 def _final_table(finals: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for (method, terrain), g in finals.groupby(["method", "terrain"], sort=True):
@@ -374,6 +411,9 @@ def report(
     else:
         missing.append("triad radar: no run has a design yet")
     sections = [sec for d in dirs if (sec := study_section(Location.of(d), out, missing)) is not None]
+    adaptive = _adaptive(trains, out, missing)
+    if adaptive is not None:
+        sections.append(adaptive)
     captions = dict(_CAPTIONS)
     for sec in sections:
         made.update(sec.figures)
