@@ -99,10 +99,8 @@ def cmd_design(args: argparse.Namespace) -> None:
     """Decode a latent z in the configured design space and print the per-group triads."""
     from coevo.morphology.spaces import make_space
     from coevo.sim.myoleg import load_model
-    from coevo.sim.terrain import check_terrain
 
-    cfg = _config(args)
-    check_terrain(cfg.terrain)
+    cfg = _config(args)  # validates the config, terrain included
     model = load_model()
     names = [model.actuator(i).name for i in range(model.nu)]
     space = make_space(cfg.design, names)

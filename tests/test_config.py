@@ -12,7 +12,7 @@ def test_default_file_matches_code_defaults():
     ("override", "message"),
     [
         ("basis.sampels=10", "unknown config key 'basis.sampels'"),
-        ("terrain=moon", "config key 'terrain': 'moon' is not allowed"),
+        ("terrain=moon", "config key 'terrain': unknown terrain 'moon'"),
         ("basis.samples=ten", "config key 'basis.samples': expected an integer"),
         ("basis.hold_time=0", "config key 'basis.hold_time': must be > 0.0"),
         ("basis.symmetric=3", "config key 'basis.symmetric': expected true/false"),
