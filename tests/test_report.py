@@ -189,3 +189,22 @@ def test_the_comparison_tells_a_clear_difference_from_seed_noise():
     steps = comparison.steps_to_threshold(prog, {"walk": [4.0, 4.5]}).set_index("level")
     assert steps.loc[4.0, "reached"] == 2 and steps.loc[4.0, "median_env_steps"] == 25
     assert steps.loc[4.5, "reached"] == 1 and steps.loc[4.5, "median_env_steps"] == 20
+
+
+def test_the_body_by_terrain_matrix_averages_seeds_per_ground():
+    import math
+
+    import pandas as pd
+
+    from coevo.analysis.comparison import terrain_matrix
+
+    nan = math.nan
+    finals = pd.DataFrame([
+        {"entrant": "universal", "return_walk": 10.0, "return_rough": 20.0, "return_hilly": nan, "return_stair": 4.0},
+        {"entrant": "universal", "return_walk": 30.0, "return_rough": 40.0, "return_hilly": nan, "return_stair": 8.0},
+        {"entrant": "stair", "return_walk": 1.0, "return_rough": 2.0, "return_hilly": nan, "return_stair": 9.0},
+    ])  # fmt: skip
+    m = terrain_matrix(finals).set_index("entrant")
+    assert list(m.columns) == ["walk", "rough", "stair", "mean"]  # hilly was not met by any body
+    assert m.loc["universal", "walk"] == 20.0 and m.loc["universal", "mean"] == pytest.approx((20 + 30 + 6) / 3)
+    assert m.loc["stair", "stair"] == 9.0

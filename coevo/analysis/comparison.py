@@ -195,3 +195,19 @@ def terrain_bodies(bodies: dict[str, dict[str, Any]], muscle_names: list[str]) -
             row[f"most_{p}"] = muscle_names[int(diff[:, j].argmax())]
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def terrain_matrix(finals: pd.DataFrame) -> pd.DataFrame:
+    """Bodies × terrains: each finals row's return per terrain kind (its ``return_<kind>`` columns), mean over seeds.
+
+    Rows are the entrants (their labels); columns the kinds any row was evaluated on. For bodies evaluated on a mix
+    (``coevo final --set terrain=walk+rough+hilly+stair``), so each body meets every ground after the same
+    fine-tuning.
+    """
+    from coevo.sim.terrain import KINDS
+
+    cols = [f"return_{k}" for k in KINDS if f"return_{k}" in finals and finals[f"return_{k}"].notna().any()]
+    table = finals.groupby("entrant", sort=False)[cols].mean()
+    table.columns = [c.removeprefix("return_") for c in cols]
+    table["mean"] = table.mean(axis=1)
+    return table.reset_index()
