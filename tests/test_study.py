@@ -74,6 +74,16 @@ def test_the_shipped_studies_are_valid():
     assert all(r.budget >= 3_000_000 for r in paper.runs)
     debug = load_study("debug")
     assert {r.kind for r in debug.runs} == {"train", "sweep"}
+    # The comparison of design searches: 4 entrants x 2 terrains x 3 seeds at one budget, each through coevo final.
+    compare = load_study("compare")
+    assert len(compare.runs) == 24 and compare.final is not None and compare.final.episodes == 8
+    assert len({r.budget for r in compare.runs if r.kind == "sweep"} | {300_000}) == 1
+    assert {r.cfg.train.init for r in compare.runs if r.kind == "train"} == {"sde"}
+    assert {r.cfg.design.space for r in compare.runs if r.kind == "sweep"} == {"spectral", "direct", "fixed"}
+    terrains = load_study("terrains")
+    mixed = next(r for r in terrains.runs if r.run_id == "mixed")
+    specialists = sum(r.budget for r in terrains.runs if r.run_id != "mixed")
+    assert mixed.budget == pytest.approx(specialists, rel=0.01)  # equal total env steps, to whole iterations
 
 
 @pytest.mark.parametrize(
