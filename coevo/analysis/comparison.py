@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from coevo.results.figures import ci95
+from coevo.results.figures import ci95, terrain_order
 
 #: How entrants are ordered in tables and figures (others follow, sorted).
 ORDER = ("design policy", "CMA-ES spectral", "CMA-ES direct", "fixed body")
@@ -39,8 +39,7 @@ def _order(names: Any) -> list[str]:
 
 
 def _terrains(names: Any) -> list[str]:
-    known = ("walk", "rough", "hilly", "stair")
-    return sorted(set(names), key=lambda t: (known.index(t) if t in known else 9, t))
+    return terrain_order(list(names))
 
 
 def with_entrants(finals: pd.DataFrame) -> pd.DataFrame:
@@ -126,7 +125,8 @@ def progress(runs: pd.DataFrame, tables: dict[str, pd.DataFrame]) -> pd.DataFram
         return pd.DataFrame(columns=["run_id", "entrant", "terrain", "seed", "env_steps", "value", "best"])
     df = pd.concat(out, ignore_index=True)
     df["best"] = df.groupby("run_id")["value"].cummax()
-    return df
+    rank = {name: i for i, name in enumerate(_order(df["entrant"]))}
+    return df.sort_values("entrant", key=lambda c: c.map(rank), kind="stable").reset_index(drop=True)
 
 
 def thresholds(prog: pd.DataFrame, fractions: tuple[float, ...] = (0.5, 0.75, 0.9)) -> dict[str, list[float]]:

@@ -221,6 +221,12 @@ def ci95(values: Sequence[float]) -> tuple[float, float]:
     return float(v.mean()), float(t * v.std(ddof=1) / np.sqrt(len(v)))
 
 
+def terrain_order(names: Sequence[str]) -> list[str]:
+    """Distinct terrain names in the kinds' order (walk, rough, hilly, stair), then any other (a mix) by name."""
+    known = ("walk", "rough", "hilly", "stair")
+    return sorted(set(names), key=lambda t: (known.index(t) if t in known else len(known), t))
+
+
 def terrain_curves(training: pd.DataFrame, path: str | Path, title: str, window: int = 20) -> Path:
     """One panel per terrain, one line per method: return against env steps, mean over seeds, band its 95 % CI.
 
@@ -229,8 +235,7 @@ def terrain_curves(training: pd.DataFrame, path: str | Path, title: str, window:
     """
     if training.empty:
         raise ValueError("terrain_curves: the training table is empty")
-    terrains = sorted(training["terrain"].unique(), key=lambda t: ("walk", "rough", "hilly", "stair").index(t)
-                      if t in ("walk", "rough", "hilly", "stair") else 9)  # fmt: skip
+    terrains = terrain_order(training["terrain"])
     fig, axes = plt.subplots(1, len(terrains), figsize=(4.6 * len(terrains), 3.8), squeeze=False)
     for ax, terrain in zip(axes[0], terrains, strict=True):
         for method, group in training[training["terrain"] == terrain].groupby("method", sort=True):
@@ -292,13 +297,11 @@ def threshold_curves(progress: pd.DataFrame, levels: dict[str, list[float]], pat
     """
     if progress.empty:
         raise ValueError("threshold_curves: no progress rows")
-    from coevo.analysis.comparison import _order, _terrains
-
-    terrains = _terrains(progress["terrain"])
+    terrains = terrain_order(progress["terrain"])
     fig, axes = plt.subplots(1, len(terrains), figsize=(5.2 * len(terrains), 4), squeeze=False)
     for ax, terrain in zip(axes[0], terrains, strict=True):
         here = progress[progress["terrain"] == terrain]
-        for name in _order(here["entrant"]):
+        for name in dict.fromkeys(here["entrant"]):  # in the table's order
             runs = [g.sort_values("env_steps") for _, g in here[here["entrant"] == name].groupby("run_id")]
             grid = np.linspace(max(r["env_steps"].min() for r in runs), min(r["env_steps"].max() for r in runs), 200)
             ys = np.array([np.interp(grid, r["env_steps"], r["best"]) for r in runs])
