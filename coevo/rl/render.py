@@ -55,7 +55,10 @@ def frames(
     if seconds <= 0 or fps <= 0 or width < 16 or height < 16:
         raise InputError(f"render: seconds and fps must be > 0 and the size at least 16x16, got {seconds}, {fps}, "
                          f"{width}x{height}")  # fmt: skip
-    task = controller.cfg.task
+    from coevo.experiment import terrain_obs
+
+    # The groups the controller reads, whatever the ground it is shown on.
+    task = dataclasses.replace(controller.cfg.task, terrain_obs=terrain_obs(controller.cfg))
     env = MyoLegVecEnv(terrain, SimConfig(num_envs=1, threads=1, seed=seed), task, designs=triads)
     model, data = env.batch.model(0), env.batch.datas[0]
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
