@@ -93,7 +93,7 @@ def test_an_older_schema_version_reads_with_the_added_columns_as_nan(tmp_path):
     import pyarrow.parquet as pq
 
     version, schema = store.TABLES["candidates"]
-    added = [name for name, _ in store.ADDED[("candidates", 2)]]
+    added = [name for v in range(2, version + 1) for name, _ in store.ADDED[("candidates", v)]]
     old = pa.schema([f for f in schema if f.name not in added])
     row = {f.name: ([0.0] if pa.types.is_list(f.type) else 0 if pa.types.is_integer(f.type) else
                     0.5 if pa.types.is_floating(f.type) else "x") for f in old}  # fmt: skip
@@ -101,10 +101,10 @@ def test_an_older_schema_version_reads_with_the_added_columns_as_nan(tmp_path):
     (tmp_path / "run" / "candidates").mkdir(parents=True)
     pq.write_table(pa.Table.from_pylist([row], schema=old.with_metadata(meta)), tmp_path / "run/candidates/g.parquet")
     got = store.load(tmp_path / "run", "candidates")
-    assert version == 2 and list(got.columns) == schema.names
+    assert version == 3 and list(got.columns) == schema.names  # v2 added the gait metrics, v3 per-terrain returns
     assert got[added].isna().all(axis=None) and got.fitness.tolist() == [0.5]
     # A newer version than this coevo knows is refused, naming both.
     meta[b"coevo.schema_version"] = b"9"
     pq.write_table(pa.Table.from_pylist([row], schema=old.with_metadata(meta)), tmp_path / "run/candidates/g.parquet")
-    with pytest.raises(StoreError, match="schema version 9, this coevo reads versions 1 to 2"):
+    with pytest.raises(StoreError, match="schema version 9, this coevo reads versions 1 to 3"):
         store.load(tmp_path / "run", "candidates")
