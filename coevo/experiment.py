@@ -14,7 +14,7 @@ from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
 from coevo.sim.batch import SimConfig
 from coevo.sim.task import TaskConfig
-from coevo.sim.terrain import is_mix, parse_terrain, terrain_spec, varies_per_reset
+from coevo.sim.terrain import parse_terrain, terrain_group, terrain_spec, varies_per_reset
 
 if TYPE_CHECKING:  # the VecEnv pulls in torch and rsl-rl: only make_env needs it
     from coevo.sim.vecenv import MyoLegVecEnv
@@ -224,9 +224,14 @@ class ExperimentConfig:
             raise ConfigError(f"config key 'terrain': {err}") from None
 
 
+def terrain_dim(cfg: ExperimentConfig) -> int:
+    """Values of the ``terrain`` observation group the config's envs give (0: the group is off)."""
+    return terrain_group(cfg.task.terrain_obs, cfg.terrain, cfg.task.scan_points)
+
+
 def terrain_obs(cfg: ExperimentConfig) -> bool:
     """Whether the ``terrain`` observation group is on: ``task.terrain_obs``, else on for a mix of terrains."""
-    return is_mix(cfg.terrain) if cfg.task.terrain_obs is None else cfg.task.terrain_obs
+    return terrain_dim(cfg) > 0
 
 
 def eval_episodes(cfg: ExperimentConfig) -> int:

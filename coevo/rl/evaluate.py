@@ -68,15 +68,19 @@ class PolicyBodies:
         if controller.design_policy is None:
             raise InputError(f"{controller.path}: no design policy to choose bodies (give --design or --z)")
         self.controller = controller
-        self.latents: dict[int, np.ndarray] = {}  # each env's latest body, by env
+        self.chosen: dict[int, np.ndarray] = {}  # each env's latest latent, by env
 
     @torch.no_grad()
+    def latents(self, s0: np.ndarray) -> np.ndarray:
+        """(B, dim) the latent of the policy's mean at each start state."""
+        policy = self.controller.design_policy
+        return policy.to_latent(policy.mean(torch.as_tensor(s0, dtype=torch.float32))).numpy().astype(float)
+
     def next_designs(self, env_ids: np.ndarray, s0: np.ndarray) -> np.ndarray:
         """The policy's mean body per start state."""
-        policy = self.controller.design_policy
-        z = policy.to_latent(policy.mean(torch.as_tensor(s0, dtype=torch.float32))).numpy().astype(float)
+        z = self.latents(s0)
         for i, zi in zip(env_ids, z, strict=True):
-            self.latents[int(i)] = zi
+            self.chosen[int(i)] = zi
         return self.controller.space.decode(z).triads
 
     def episodes_ended(self, *args: Any) -> None:
@@ -96,19 +100,18 @@ def design_per_terrain(controller: Controller, kinds: list[str], envs: int = 4, 
     for kind in kinds:
         env = MyoLegVecEnv(kind, SimConfig(num_envs=envs, threads=1, seed=seed), task)
         try:
-            source = PolicyBodies(controller)
             ids = np.arange(envs)
-            source.next_designs(ids, env.start_state(env.batch.gather(ids), ids))
+            z = PolicyBodies(controller).latents(env.start_state(env.batch.gather(ids), ids)).mean(axis=0)
         finally:
             env.close()
-        z = np.mean([source.latents[i] for i in range(envs)], axis=0)
         out[kind] = {"z": z, "triads": controller.space.decode(z).triads}
     return out
 
 
 def build_models(cfg: ExperimentConfig) -> tuple[MLPModel, MLPModel]:
     """A fresh actor and critic of the config's networks over MyoLeg's ``policy`` and ``design`` groups."""
-    from coevo.rl.train import obs_groups, runner_config, terrain_dim
+    from coevo.experiment import terrain_dim
+    from coevo.rl.train import obs_groups, runner_config
     from coevo.sim.task import WalkTask
 
     model = load_model()
@@ -243,7 +246,7 @@ def evaluate(
                         "length": float(log["Episode/length"][j]),
                         "fell": float(log["Episode/fell"][j]),
                         "gait": gait_metrics(traces[i]),
-                        **({"z": source.latents[int(i)].tolist()} if source is not None else {}),
+                        **({"z": source.chosen[int(i)].tolist()} if source is not None else {}),
                     }
             if len(finished) == episodes:
                 break

@@ -27,7 +27,15 @@ import yaml
 
 from coevo import __version__
 from coevo.config import ConfigError, flatten, load_config, to_dict, write_config
-from coevo.experiment import ExperimentConfig, SymmetryConfig, make_env, method_name, terrain_obs, upgrade_stored
+from coevo.experiment import (
+    ExperimentConfig,
+    SymmetryConfig,
+    make_env,
+    method_name,
+    terrain_dim,
+    terrain_obs,
+    upgrade_stored,
+)
 from coevo.location import Location, Staging, is_uri
 from coevo.morphology.spaces import DesignSpace, make_space
 from coevo.results.store import REWARD_TERMS, TableWriter
@@ -138,13 +146,6 @@ def run_meta(cfg: ExperimentConfig, space: DesignSpace) -> dict[str, Any]:
         "basis_sha256": checkpoint.file_sha256(cfg.design.basis) if cfg.design.space == "spectral" else None,
         "config": to_dict(cfg),
     }
-
-
-def terrain_dim(cfg: ExperimentConfig) -> int:
-    """Values of the ``terrain`` observation group the config's envs give (0: the group is off)."""
-    from coevo.sim.terrain import KINDS
-
-    return len(KINDS) + cfg.task.scan_points if terrain_obs(cfg) else 0
 
 
 def obs_groups(cfg: ExperimentConfig) -> list[str]:

@@ -140,7 +140,6 @@ class SimBatch:
         self.gain = np.broadcast_to(self.params.base_gain, (num_envs, *self.params.base_gain.shape)).copy()
         self.bias = np.broadcast_to(self.params.base_bias, (num_envs, *self.params.base_bias.shape)).copy()
         self._hf, nrow, ncol = hfield_slice(model)
-        self._hf_size = nrow * ncol
         self._hfield_shape = (nrow, ncol)
         self.hfields: np.ndarray | None = None  # (N, nrow*ncol) where terrains are drawn per env and reset
         if self.mixed or varies_per_reset(self.terrain, self.fixed_terrain):
@@ -183,12 +182,8 @@ class SimBatch:
             if self.mixed and self._placed[c] != self.kinds[i]:
                 g = self._geom
                 pos, rgba, contype, conaffinity = self._placement[KINDS[self.kinds[i]]]
-                m.geom_pos[g], m.geom_rgba[g], m.geom_contype[g], m.geom_conaffinity[g] = (
-                    pos,
-                    rgba,
-                    contype,
-                    conaffinity,
-                )
+                m.geom_pos[g], m.geom_rgba[g] = pos, rgba
+                m.geom_contype[g], m.geom_conaffinity[g] = contype, conaffinity
                 self._placed[c] = int(self.kinds[i])
             self._loaded[c] = i
         return m
@@ -202,7 +197,8 @@ class SimBatch:
         """(len, nrow*ncol) the height-field data each of ``env_ids`` stands on."""
         if self.hfields is not None:
             return self.hfields[env_ids]
-        return np.broadcast_to(self._fixed_ground[self.terrain], (len(env_ids), self._hf_size))
+        ground = self._fixed_ground[self.terrain]
+        return np.broadcast_to(ground, (len(env_ids), ground.size))
 
     @property
     def knee_rule(self) -> np.ndarray:

@@ -85,6 +85,15 @@ def is_mix(spec: str) -> bool:
     return len(parse_terrain(spec)) > 1
 
 
+def terrain_group(setting: bool | None, spec: str, scan_points: int) -> int:
+    """Values of the ``terrain`` observation group (0: off): ``task.terrain_obs``, else on for a mix of terrains.
+
+    The kind's one-hot over :data:`KINDS`, then ``scan_points`` heights (:class:`coevo.sim.vecenv.MyoLegVecEnv`).
+    """
+    on = is_mix(spec) if setting is None else setting
+    return len(KINDS) + scan_points if on else 0
+
+
 def even_split(mix: Mapping[str, float], n: int) -> list[str]:
     """``n`` episodes' terrains in proportion to the mix's weights (largest remainders), in :data:`KINDS` order.
 

@@ -43,7 +43,7 @@ from coevo.sim.designs import DesignSource
 from coevo.sim.mirror import Mirror
 from coevo.sim.myoleg import load_model
 from coevo.sim.task import RewardWeights, TaskConfig, WalkTask
-from coevo.sim.terrain import KINDS, ground_height
+from coevo.sim.terrain import KINDS, ground_height, terrain_group
 
 # Scales the design observation so that the unmodified body is 0 and the box fits in [-1, 1].
 _DESIGN_SCALE = np.maximum(UPPER - 1.0, 1.0 - LOWER)
@@ -85,11 +85,12 @@ class MyoLegVecEnv(VecEnv):
             )
         self.task = WalkTask(model, self.task_cfg, self.batch.terrain)
         self.terrain = self.batch.terrain  # canonical: a terrain's name, or a mix as walk:0.5+stair:0.5
-        on = self.task_cfg.terrain_obs
-        self.terrain_obs = self.batch.mixed if on is None else bool(on)
+        #: Values of the ``terrain`` observation group (0 when it is off).
+        self.terrain_dim = terrain_group(self.task_cfg.terrain_obs, self.terrain, self.task_cfg.scan_points)
+        self.terrain_obs = self.terrain_dim > 0
         self._scan_ahead = self.task_cfg.scan_spacing * np.arange(1, self.task_cfg.scan_points + 1)
         self._pelvis = model.body("pelvis").id
-        self._hf_size = model.hfield_size[model.hfield("terrain").id].copy()
+        self._hf_extent = model.hfield_size[model.hfield("terrain").id].copy()
         self.muscle_names = self.batch.params.muscle_names
         self.num_envs = self.sim_cfg.num_envs
         self.num_actions = model.nu
@@ -144,18 +145,13 @@ class MyoLegVecEnv(VecEnv):
         self.batch.reseed(seed)
 
     # -- the terrain group ---------------------------------------------------------------------------------
-    @property
-    def terrain_dim(self) -> int:
-        """Values of the ``terrain`` observation group (0 when it is off)."""
-        return len(KINDS) + len(self._scan_ahead) if self.terrain_obs else 0
-
     def terrain_observation(self, state: dict[str, np.ndarray], env_ids: np.ndarray | None = None) -> np.ndarray:
         """The ``terrain`` group (len, terrain_dim) of ``env_ids`` (default all) from their gathered ``state``."""
         ids = np.arange(self.num_envs) if env_ids is None else np.asarray(env_ids)
         pelvis = state["xpos"][:, self._pelvis]
         xy = np.stack([np.broadcast_to(pelvis[:, :1], (len(ids), len(self._scan_ahead))),
                        pelvis[:, 1:2] - self._scan_ahead[None]], axis=-1)  # fmt: skip
-        ground = ground_height(self.batch.ground_data(ids), self.batch.knee_rule[ids], xy, self._hf_size, 0.0,
+        ground = ground_height(self.batch.ground_data(ids), self.batch.knee_rule[ids], xy, self._hf_extent, 0.0,
                                self.batch.hfield_shape)  # fmt: skip
         onehot = np.zeros((len(ids), len(KINDS)))
         onehot[np.arange(len(ids)), self.batch.kinds[ids]] = 1.0
