@@ -38,6 +38,12 @@ class NetworkConfig:
     init_noise_std: float = option(
         0.5, "initial std of the excitation noise (gaussian, heteroscedastic, correlated)", gt=0
     )
+    noise_std_max: float | None = option(
+        None,
+        "cap on the learned excitation noise std (gaussian, correlated; rsl-rl's std_range): the entropy bonus "
+        "otherwise grows it past 1 on excitations that live in [0, 1] (null: no cap)",
+        gt=0,
+    )
     noise_time_correlation: float = option(
         0.9, "correlated: AR(1) coefficient of the noise from one control step to the next (0 = white)", ge=0, lt=1
     )
@@ -46,6 +52,14 @@ class NetworkConfig:
     )
     noise_synergies: int = option(8, "correlated: number of random synergies the shared noise is drawn in", ge=1)
     obs_normalization: bool = option(True, "running mean/std normalisation of the observations (actor and critic)")
+
+    def validate(self, prefix: str = "") -> None:
+        """Cross-field checks."""
+        if self.noise_std_max is not None and self.init_noise_std > self.noise_std_max:
+            raise ConfigError(
+                f"config key '{prefix}.noise_std_max': {self.noise_std_max} is below "
+                f"init_noise_std {self.init_noise_std}"
+            )
 
 
 @dataclass(frozen=True)

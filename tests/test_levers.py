@@ -215,6 +215,19 @@ def test_beta_samples_stay_in_range_and_reach_the_envs_unclipped(tmp_path):
     env.close()
 
 
+def test_the_noise_std_cap_holds_while_the_entropy_bonus_pushes_the_std_up(tmp_path):
+    # A strong entropy bonus grows every muscle's std; the cap (rsl-rl's std_range) stops it at noise_std_max.
+    push = [*TINY, "train.iterations=3", "train.network.init_noise_std=0.3", "train.ppo.entropy_coef=1.0"]
+    train(load("fixed", push), tmp_path / "free")
+    train(load("fixed", [*push, "train.network.noise_std_max=0.3"]), tmp_path / "capped")
+    free = pd.read_parquet(tmp_path / "free" / "training")["action_std"]
+    capped = pd.read_parquet(tmp_path / "capped" / "training")["action_std"]
+    assert free.iloc[-1] > 0.3 + 1e-4
+    assert (capped <= 0.3 + 1e-7).all()
+    std = load_controller(tmp_path / "capped").actor.distribution
+    assert std.std_range[1] == 0.3
+
+
 def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys):
     run = tmp_path / "old"
     shutil.copytree(OLD_RUN, run)
@@ -233,6 +246,7 @@ def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys
         ("train.network.noise_muscle_correlation=-0.1", "train.network.noise_muscle_correlation"),
         ("train.symmetry.mirror_loss=-1", "train.symmetry.mirror_loss"),
         ("train.symmetry.augmentation=sometimes", "train.symmetry.augmentation"),
+        ("train.network.noise_std_max=0.1", "train.network.noise_std_max"),
     ],
 )
 def test_a_bad_lever_value_is_a_one_line_error(override, message, capsys):

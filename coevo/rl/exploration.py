@@ -37,6 +37,8 @@ def distribution_cfg(net: NetworkConfig) -> dict[str, Any]:
         cfg.update(init_std=net.init_noise_std, std_type="log")  # a log head cannot go negative
     else:
         cfg["init_std"] = net.init_noise_std
+        if net.noise_std_max is not None:
+            cfg["std_range"] = (1e-6, net.noise_std_max)  # rsl-rl clamps the std into this range
     if net.distribution == "correlated":
         cfg.update(
             time_correlation=net.noise_time_correlation,
