@@ -30,10 +30,11 @@ class NetworkConfig:
     actor_hidden: tuple[int, ...] = option((256, 256), "actor hidden layer sizes", ge=1)
     critic_hidden: tuple[int, ...] = option((256, 256), "critic hidden layer sizes", ge=1)
     activation: str = option("elu", "hidden activation", choices=("elu", "relu", "tanh", "selu", "lrelu"))
-    distribution: Literal["gaussian", "heteroscedastic", "beta", "correlated"] = option(
+    distribution: Literal["gaussian", "heteroscedastic", "beta", "correlated", "lattice"] = option(
         "gaussian",
         "action distribution: gaussian (state-independent std), heteroscedastic (state-dependent std), beta "
-        "(samples inside [0, 1], never clipped), correlated (Gaussian noise correlated across muscles and in time)",
+        "(samples inside [0, 1], never clipped), correlated (Gaussian noise correlated across muscles and in time "
+        "through random synergies), lattice (noise in the actor's latent, mapped to the muscles by its last layer)",
     )
     init_noise_std: float = option(
         0.5, "initial std of the excitation noise (gaussian, heteroscedastic, correlated)", gt=0
@@ -45,16 +46,34 @@ class NetworkConfig:
         gt=0,
     )
     noise_time_correlation: float = option(
-        0.9, "correlated: AR(1) coefficient of the noise from one control step to the next (0 = white)", ge=0, lt=1
+        0.9,
+        "correlated, lattice: AR(1) coefficient of the noise from one control step to the next (0 = white)",
+        ge=0,
+        lt=1,
     )
     noise_muscle_correlation: float = option(
-        0.5, "correlated: share of each muscle's noise variance that comes from the shared synergies", ge=0, le=1
+        0.5,
+        "correlated, lattice: share of each muscle's (initial) noise variance drawn through the shared synergies "
+        "(correlated) or the actor's latent (lattice, below 1)",
+        ge=0,
+        le=1,
     )
     noise_synergies: int = option(8, "correlated: number of random synergies the shared noise is drawn in", ge=1)
+    noise_latent_dim: int = option(128, "lattice: size of the actor's latent the noise is drawn in", ge=1)
     obs_normalization: bool = option(True, "running mean/std normalisation of the observations (actor and critic)")
 
     def validate(self, prefix: str = "") -> None:
         """Cross-field checks."""
+        if self.noise_std_max is not None and self.distribution not in ("gaussian", "correlated"):
+            raise ConfigError(
+                f"config key '{prefix}.noise_std_max': a cap on the std of gaussian or correlated noise, "
+                f"not of {self.distribution}"
+            )
+        if self.distribution == "lattice" and self.noise_muscle_correlation >= 1:
+            raise ConfigError(
+                f"config key '{prefix}.noise_muscle_correlation': lattice keeps some per-muscle noise, so below 1, "
+                f"got {self.noise_muscle_correlation}"
+            )
         if self.noise_std_max is not None and self.init_noise_std > self.noise_std_max:
             raise ConfigError(
                 f"config key '{prefix}.noise_std_max': {self.noise_std_max} is below "

@@ -16,7 +16,7 @@ from coevo.cli import main
 from coevo.experiment import load
 from coevo.rl import checkpoint
 from coevo.rl.evaluate import evaluate, load_controller
-from coevo.rl.exploration import CorrelatedGaussianDistribution
+from coevo.rl.exploration import CorrelatedGaussianDistribution, LatticeDistribution
 from coevo.rl.train import train
 from coevo.sim.mirror import augment, myoleg_mirror
 from coevo.sim.myoleg import load_model
@@ -164,6 +164,30 @@ def test_correlated_noise_has_unit_marginals_and_the_asked_correlations():
     assert torch.corrcoef(w.reshape(-1, 80).T)[~torch.eye(80, dtype=bool)].abs().mean() < 0.05
 
 
+def test_lattice_is_the_gaussian_its_log_probability_says_and_drifts_in_time():
+    torch.manual_seed(0)
+    lattice = LatticeDistribution(80, init_std=0.5, latent_dim=32, latent_share=0.5, time_correlation=0.9)
+    latent = torch.randn(6, 32)
+    lattice.update(latent)
+    cov = (lattice._tril @ lattice._tril.T).detach()
+    exact = torch.distributions.MultivariateNormal(lattice.mean, covariance_matrix=cov)
+    x = lattice.sample()
+    torch.testing.assert_close(lattice.log_prob(x), exact.log_prob(x), atol=1e-4, rtol=1e-5)
+    torch.testing.assert_close(lattice.entropy, exact.entropy(), atol=1e-4, rtol=1e-5)
+    torch.testing.assert_close(lattice.std[0], cov.diagonal().sqrt())
+    # Each muscle starts at init_std; the latent's share makes the muscles' noise correlated.
+    torch.testing.assert_close(lattice.std[0], torch.full((80,), 0.5), atol=0.1, rtol=0)
+    corr = cov / torch.outer(cov.diagonal().sqrt(), cov.diagonal().sqrt())
+    assert corr[~torch.eye(80, dtype=bool)].abs().mean() > 0.05
+    # Rollouts (inference mode): the same marginal Gaussian, with lag-1 correlation rho.
+    with torch.inference_mode():
+        lattice.update(torch.zeros(1000, 32))
+        draws = torch.stack([lattice.sample() for _ in range(60)]) - lattice.mean
+    assert abs(float((draws[1:] * draws[:-1]).mean() / (draws**2).mean()) - 0.9) < 0.02
+    empirical = draws.reshape(-1, 80).T.cov()
+    assert float((empirical - cov).abs().max()) < 0.1 * float(cov.diagonal().mean())
+
+
 @pytest.mark.parametrize(
     "levers",
     [
@@ -172,9 +196,10 @@ def test_correlated_noise_has_unit_marginals_and_the_asked_correlations():
         ["train.network.distribution=beta"],
         ["train.network.distribution=correlated", "train.network.noise_time_correlation=0.8",
          "train.network.noise_muscle_correlation=0.5"],
+        ["train.network.distribution=lattice", "train.network.noise_latent_dim=16"],
         ["train.symmetry.augmentation=true", "train.symmetry.mirror_loss=0.5"],
     ],
-    ids=["gaussian", "heteroscedastic", "beta", "correlated", "symmetry"],
+    ids=["gaussian", "heteroscedastic", "beta", "correlated", "lattice", "symmetry"],
 )  # fmt: skip
 def test_each_lever_trains_checkpoints_and_resumes(levers, small_basis_file, tmp_path):
     cfg = load("default", [*TINY, f"design.basis={small_basis_file}", *levers])
@@ -241,16 +266,18 @@ def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys
 @pytest.mark.parametrize(
     ("override", "message"),
     [
-        ("train.network.distribution=lattice", "train.network.distribution"),
+        ("train.network.distribution=lattix", "train.network.distribution"),
         ("train.network.noise_time_correlation=1.0", "train.network.noise_time_correlation"),
         ("train.network.noise_muscle_correlation=-0.1", "train.network.noise_muscle_correlation"),
         ("train.symmetry.mirror_loss=-1", "train.symmetry.mirror_loss"),
         ("train.symmetry.augmentation=sometimes", "train.symmetry.augmentation"),
         ("train.network.noise_std_max=0.1", "train.network.noise_std_max"),
+        ("train.network.distribution=beta train.network.noise_std_max=1", "train.network.noise_std_max"),
+        ("train.network.distribution=lattice train.network.noise_muscle_correlation=1", "noise_muscle_corr"),
     ],
 )
 def test_a_bad_lever_value_is_a_one_line_error(override, message, capsys):
-    assert main(["train", "--config", "fixed", "--set", override]) == 2
+    assert main(["train", "--config", "fixed", *(a for o in override.split() for a in ("--set", o))]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
 

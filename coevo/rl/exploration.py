@@ -16,6 +16,9 @@ from typing import Any
 
 import torch
 from rsl_rl.modules import GaussianDistribution
+from rsl_rl.modules.distribution import Distribution
+from torch import nn
+from torch.distributions import Normal
 
 from coevo.experiment import NetworkConfig
 
@@ -25,6 +28,7 @@ CLASSES = {
     "heteroscedastic": "rsl_rl.modules.HeteroscedasticGaussianDistribution",
     "beta": "rsl_rl.modules.BetaDistribution",
     "correlated": "coevo.rl.exploration:CorrelatedGaussianDistribution",
+    "lattice": "coevo.rl.exploration:LatticeDistribution",
 }
 
 
@@ -37,9 +41,15 @@ def distribution_cfg(net: NetworkConfig) -> dict[str, Any]:
         cfg.update(init_std=net.init_noise_std, std_type="log")  # a log head cannot go negative
     else:
         cfg["init_std"] = net.init_noise_std
-        if net.noise_std_max is not None:
+        if net.noise_std_max is not None:  # gaussian or correlated (the config checks)
             cfg["std_range"] = (1e-6, net.noise_std_max)  # rsl-rl clamps the std into this range
-    if net.distribution == "correlated":
+    if net.distribution == "lattice":
+        cfg.update(
+            latent_dim=net.noise_latent_dim,
+            latent_share=net.noise_muscle_correlation,
+            time_correlation=net.noise_time_correlation,
+        )
+    elif net.distribution == "correlated":
         cfg.update(
             time_correlation=net.noise_time_correlation,
             muscle_correlation=net.noise_muscle_correlation,
@@ -104,3 +114,120 @@ class CorrelatedGaussianDistribution(GaussianDistribution):
             return super().sample()
         mean, std = self.mean, self.std
         return mean + std * self.noise(mean.shape[0]).to(mean.dtype)
+
+
+class LatticeDistribution(Distribution):
+    """Latent exploration (Lattice, Chiappa et al. 2023): noise in the actor's latent, mapped by its own last layer.
+
+    So exploration follows the synergies the policy uses instead of random ones. The actor's MLP ends in a latent
+    ``h`` of ``latent_dim`` values; this distribution holds the last layer ``W`` (the mean is ``W h + b``) and two
+    learned noise scales, one per latent unit and one per muscle:
+
+        a = W (h + σ_lat ⊙ ε_lat) + b + σ_mus ⊙ ε_mus,    so    a ~ N(W h + b, W diag(σ_lat²) Wᵀ + diag(σ_mus²))
+
+    a full-covariance Gaussian whose covariance is state-independent: one 80 × 80 Cholesky factor per forward pass
+    serves every row, and PPO's log-probability and entropy are exact. During rollouts ε_lat and ε_mus are AR(1)
+    processes with coefficient ``time_correlation`` and unit variance, so the noise also drifts in time while every
+    action's marginal stays exactly that Gaussian. ``latent_share`` is the part of each muscle's initial noise variance
+    that comes through the latent; the muscle's initial total std is ``init_std``.
+    """
+
+    def __init__(
+        self,
+        output_dim: int,
+        init_std: float = 0.5,
+        latent_dim: int = 128,
+        latent_share: float = 0.5,
+        time_correlation: float = 0.0,
+    ) -> None:
+        """``latent_dim`` the actor's latent size, ``latent_share`` ∈ [0, 1), ``time_correlation`` ρ ∈ [0, 1)."""
+        super().__init__(output_dim)
+        if not 0.0 <= time_correlation < 1.0:
+            raise ValueError(f"time_correlation must be in [0, 1), got {time_correlation}")
+        if not 0.0 <= latent_share < 1.0:
+            raise ValueError(f"latent_share must be in [0, 1), got {latent_share}")
+        self.latent_dim = int(latent_dim)
+        self.rho = float(time_correlation)
+        self.head = nn.Linear(self.latent_dim, output_dim)
+        with torch.no_grad():
+            rows = (self.head.weight**2).sum(dim=1).mean()  # |W_i|² on average: the latent noise's gain per muscle
+        lat = init_std * math.sqrt(latent_share / float(rows)) if latent_share > 0 else 1e-6
+        self.log_std_latent = nn.Parameter(torch.full((self.latent_dim,), math.log(lat)))
+        self.log_std_muscle = nn.Parameter(torch.full((output_dim,), math.log(init_std * math.sqrt(1 - latent_share))))
+        self._mean: torch.Tensor | None = None
+        self._tril: torch.Tensor | None = None
+        self._std: torch.Tensor | None = None
+        self._lat: torch.Tensor | None = None
+        self._mus: torch.Tensor | None = None
+
+    def update(self, mlp_output: torch.Tensor) -> None:
+        """The mean from the latent, and the covariance's Cholesky factor (one for every row)."""
+        self._mean = self.head(mlp_output)
+        factor = self.head.weight * self.log_std_latent.exp()  # muscles × latent
+        cov = factor @ factor.T + torch.diag(self.log_std_muscle.exp() ** 2)
+        self._tril = torch.linalg.cholesky(cov)
+        self._factor = factor
+        self._std = cov.diagonal().sqrt().expand_as(self._mean)
+
+    def _ar1(self, x: torch.Tensor | None, shape: tuple[int, ...]) -> torch.Tensor:
+        fresh = torch.randn(shape)
+        if x is None or x.shape != shape:
+            return fresh  # the stationary distribution
+        return self.rho * x + math.sqrt(1.0 - self.rho**2) * fresh
+
+    def sample(self) -> torch.Tensor:
+        """Rollouts (inference mode) draw the time-correlated noise; elsewhere a plain draw of the same Gaussian."""
+        mean = self._mean
+        if not torch.is_inference_mode_enabled():
+            return mean + torch.randn_like(mean) @ self._tril.T
+        self._lat = self._ar1(self._lat, (mean.shape[0], self.latent_dim))
+        self._mus = self._ar1(self._mus, tuple(mean.shape))
+        return mean + self._lat.to(mean.dtype) @ self._factor.T + self._mus.to(mean.dtype) * self.log_std_muscle.exp()
+
+    def deterministic_output(self, mlp_output: torch.Tensor) -> torch.Tensor:
+        """The mean: the last layer applied to the latent."""
+        return self.head(mlp_output)
+
+    def as_deterministic_output_module(self) -> nn.Module:
+        """The last layer, for export."""
+        return self.head
+
+    @property
+    def input_dim(self) -> int:
+        """The actor's MLP outputs the latent."""
+        return self.latent_dim
+
+    @property
+    def mean(self) -> torch.Tensor:
+        """The mean excitation (batch, muscles)."""
+        return self._mean
+
+    @property
+    def std(self) -> torch.Tensor:
+        """Each muscle's marginal std (batch, muscles)."""
+        return self._std
+
+    @property
+    def entropy(self) -> torch.Tensor:
+        """The Gaussian's entropy (the same for every row)."""
+        half_logdet = self._tril.diagonal().log().sum()
+        value = half_logdet + 0.5 * self.output_dim * (1.0 + math.log(2 * math.pi))
+        return value.expand(self._mean.shape[0])
+
+    @property
+    def params(self) -> tuple[torch.Tensor, ...]:
+        """(mean, marginal std): what the rollout storage keeps per transition."""
+        return (self._mean, self._std)
+
+    def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+        """The exact log-density under the full covariance."""
+        diff = (outputs - self._mean).T  # muscles × batch
+        white = torch.linalg.solve_triangular(self._tril, diff, upper=False)
+        half_logdet = self._tril.diagonal().log().sum()
+        return -0.5 * (white**2).sum(dim=0) - half_logdet - 0.5 * self.output_dim * math.log(2 * math.pi)
+
+    def kl_divergence(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """KL between the product of the marginals (what the storage keeps): only the adaptive schedule reads it."""
+        old_mean, old_std = old_params
+        new_mean, new_std = new_params
+        return torch.distributions.kl_divergence(Normal(old_mean, old_std), Normal(new_mean, new_std)).sum(dim=-1)
