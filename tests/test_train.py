@@ -480,3 +480,15 @@ def test_train_init_starts_a_new_run_from_a_controller(small_basis_file, tmp_pat
                    f"train.init={tmp_path / 'a'}"), tmp_path / "c")  # fmt: skip
     with pytest.raises(CheckpointError, match="another design space"):
         train(tiny("fixed", small_basis_file, f"train.init={tmp_path / 'a'}"), tmp_path / "d")
+
+
+def test_train_init_takes_a_controller_made_before_newer_network_keys(tmp_path):
+    """The shipped sde checkpoint predates keys such as noise_latent_dim: they read as their defaults, not as a
+    difference from this run's networks."""
+    from coevo.rl.shipped import shipped_controllers
+
+    cfg = load("default", ["sim.num_envs=4", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
+                           "train.iterations=1", "train.design_policy.distribution=clipped", "train.init=sde",
+                           f"design.basis={shipped_controllers()['sde'] / 'basis.npz'}"])  # fmt: skip
+    out = train(cfg, tmp_path / "s")
+    assert out["env_steps"] == 32

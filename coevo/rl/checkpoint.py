@@ -15,7 +15,9 @@ from typing import Any
 
 import torch
 
+from coevo.config import to_dict
 from coevo.errors import InputError
+from coevo.experiment import stored_config
 
 FORMAT = 1
 _NAME = re.compile(r"model_(\d+)\.pt$")
@@ -23,6 +25,15 @@ _NAME = re.compile(r"model_(\d+)\.pt$")
 
 class CheckpointError(InputError):
     """A checkpoint is missing, corrupted, foreign, or made for another observation layout, space or basis."""
+
+
+def stored_train(meta: dict[str, Any]) -> dict[str, Any]:
+    """The ``train`` section a checkpoint was made with, read through the schema.
+
+    A key the checkpoint's coevo did not have yet reads as its default, so a new option does not make every older
+    controller look different.
+    """
+    return to_dict(stored_config(meta["config"]))["train"]
 
 
 def file_sha256(path: str | Path) -> str:

@@ -116,7 +116,7 @@ def fitting_controller(expected: dict[str, Any]) -> Path | None:
         meta = checkpoint.read(folder)["coevo"]["meta"]
         if meta.get("method") != expected.get("method"):
             continue
-        if meta["config"]["train"]["network"] != expected["config"]["train"]["network"]:
+        if checkpoint.stored_train(meta)["network"] != expected["config"]["train"]["network"]:
             continue
         try:
             checkpoint.check_compatible(meta, expected)

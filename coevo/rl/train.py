@@ -409,7 +409,7 @@ def start_from(runner: Runner, source: str, meta: dict[str, Any]) -> str:
     data = checkpoint.read(resolve_controller(source))
     found = data["coevo"]["meta"]
     checkpoint.check_compatible(found, meta, data["path"])
-    plain = json.loads(json.dumps([upgrade_stored(found["config"])["train"], meta["config"]["train"]]))
+    plain = json.loads(json.dumps([checkpoint.stored_train(found), meta["config"]["train"]]))
     theirs, ours = plain  # tuples and lists alike
     for key, fields in (("network", None), ("design_policy", ("distribution", "hidden"))):
         a, b = theirs.get(key, {}), ours[key]
