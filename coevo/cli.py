@@ -40,9 +40,8 @@ def _emit(args: argparse.Namespace, figures: dict[str, Any], text: str) -> None:
 
 def cmd_basis(args: argparse.Namespace) -> None:
     """Offline phase: sample, PCA, save the basis, its metadata and a scree plot."""
-    from coevo.morphology.spectral import compute_basis
     from coevo.results.figures import scree_plot
-    from coevo.sim.myoleg import MODEL_FILE, load_model
+    from coevo.rl.train import make_basis
 
     cfg = _config(args)
     # The basis lands where the design space will read it (design.basis), unless --out says otherwise.
@@ -56,9 +55,12 @@ def cmd_basis(args: argparse.Namespace) -> None:
     if (out / "basis.npz").exists() and not args.force:
         # Runs made with the old basis refer to it: replacing it must be asked for.
         raise ConfigError(f"{out / 'basis.npz'} exists; pass --force to replace it, or --out another folder")
-    model = load_model()
-    basis = compute_basis(model, cfg.basis, MODEL_FILE, progress=not args.json)
-    path = basis.save(out / "basis.npz")
+    path = out / "basis.npz"
+    stream = None if args.json else sys.stderr
+    if stream is not None:
+        stream.write(f"{path}: ")
+    # make sweep (--if-missing) takes the shipped controllers' basis where the settings are theirs, so they fit it.
+    basis = make_basis(cfg.basis, path, prefer_shipped=args.if_missing, stream=stream)
     plot = scree_plot(basis, out / "scree.png")
     write_config(cfg, out / "config.yaml")
     cum = basis.explained()

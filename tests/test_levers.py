@@ -341,12 +341,25 @@ def test_ship_copies_a_runs_checkpoint_basis_and_manifest(small_basis_file, tmp_
     assert controller.cfg.design.basis == str(folder / "basis.npz")
 
 
-def test_coevo_basis_rebuilds_the_shipped_basis_bit_for_bit(tmp_path):
-    """So `make sweep` on a fresh clone builds the basis the shipped sde controller was trained with, and uses it."""
+def test_coevo_basis_rebuilds_the_shipped_basis_and_a_missing_one_is_the_shipped_file(tmp_path, capsys):
+    """`make sweep` and `coevo train` on a fresh clone get the basis the shipped sde controller was trained with."""
+    from coevo.morphology.spectral import SpectralBasis
     from coevo.rl.shipped import shipped_controllers
+    from coevo.rl.train import ensure_basis
 
-    assert main(["basis", "--out", str(tmp_path), "--json"]) == 0
-    assert (tmp_path / "basis.npz").read_bytes() == (shipped_controllers()["sde"] / "basis.npz").read_bytes()
+    shipped = shipped_controllers()["sde"] / "basis.npz"
+    # Recomputed: the same sampling bit for bit; the PCA to LAPACK's rounding, which differs between CPUs.
+    assert main(["basis", "--out", str(tmp_path / "a"), "--json"]) == 0
+    rebuilt, ours = SpectralBasis.load(tmp_path / "a" / "basis.npz"), SpectralBasis.load(shipped)
+    assert rebuilt.settings == ours.settings
+    np.testing.assert_array_equal(rebuilt.mean, ours.mean)
+    np.testing.assert_allclose(rebuilt.vectors, ours.vectors, atol=1e-6)
+    # Missing where make sweep (--if-missing) or a config reads it: the shipped file, so its SHA-256 fits.
+    assert main(["basis", "--out", str(tmp_path / "b"), "--if-missing"]) == 0
+    assert (tmp_path / "b" / "basis.npz").read_bytes() == shipped.read_bytes()
+    assert "copying the shipped controllers' basis" in capsys.readouterr().err
+    ensure_basis(load("default", [f"design.basis={tmp_path / 'c' / 'basis.npz'}"]))
+    assert (tmp_path / "c" / "basis.npz").read_bytes() == shipped.read_bytes()
 
 
 def test_bench_learn_reads_finished_runs_and_refuses_another_configs_folder(tmp_path, capsys):

@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import asdict
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from coevo.config import ConfigError
+from coevo.morphology.spectral import BasisConfig, SpectralBasis
 from coevo.rl import checkpoint
+from coevo.sim.myoleg import MODEL_FILE
 
 
 def models_dir() -> Path:
@@ -60,6 +63,21 @@ def own_basis(folder: str | Path) -> Path | None:
     path = Path(folder)
     path = path if path.is_dir() else path.parent
     return path / "basis.npz" if (path / "basis.npz").is_file() else None
+
+
+def shipped_basis(cfg: BasisConfig) -> Path | None:
+    """A shipped controller's basis made with these offline-phase settings (same model), if there is one.
+
+    A rebuild reproduces it only to LAPACK's rounding on another CPU (eigenvectors differ by ~1e-9), and a
+    checkpoint names its basis by SHA-256: a missing basis with these settings is this file, copied, so the shipped
+    controllers fit it.
+    """
+    want = {**asdict(cfg), "model": MODEL_FILE}
+    for folder in shipped_controllers().values():
+        path = own_basis(folder)
+        if path is not None and all(SpectralBasis.load(path).settings.get(k) == v for k, v in want.items()):
+            return path
+    return None
 
 
 def manifest(name: str) -> dict[str, Any]:

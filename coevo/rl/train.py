@@ -13,13 +13,14 @@ import dataclasses
 import hashlib
 import json
 import math
+import shutil
 import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 import torch
@@ -43,6 +44,9 @@ from coevo.rl import checkpoint
 from coevo.rl.exploration import distribution_cfg
 from coevo.rl.runner import Iteration, Runner
 from coevo.sim.myoleg import load_model
+
+if TYPE_CHECKING:
+    from coevo.morphology.spectral import BasisConfig, SpectralBasis
 
 BASIS = "basis.npz"  #: the basis a spectral run or sweep was made with, kept in its folder
 
@@ -76,20 +80,42 @@ def code_version() -> str:
 
 
 def ensure_basis(cfg: ExperimentConfig, stream: TextIO | None = sys.stderr) -> None:
-    """Build a spectral config's missing basis where the config reads it (``design.basis``), with progress.
+    """Give a spectral config its missing basis where the config reads it (``design.basis``), with progress.
 
-    So every shipped config trains on a fresh clone: the offline phase takes ~16 s on 2 cores. A basis that exists
-    is never replaced (runs made with it refer to it by its SHA-256).
+    So every shipped config trains on a fresh clone. A basis that exists is never replaced (runs made with it refer
+    to it by its SHA-256).
     """
-    from coevo.morphology.spectral import compute_basis
-    from coevo.sim.myoleg import MODEL_FILE
-
     path = cfg.design.basis
     if cfg.design.space != "spectral" or is_uri(path) or Path(path).is_file():
         return
     if stream is not None:
-        stream.write(f"basis file {path} not found: building it (coevo basis, {cfg.basis.samples} samples)\n")
-    compute_basis(load_model(), cfg.basis, MODEL_FILE, progress=stream is not None).save(path)
+        stream.write(f"basis file {path} not found: ")
+    make_basis(cfg.basis, Path(path), prefer_shipped=True, stream=stream)
+
+
+def make_basis(cfg: BasisConfig, path: Path, prefer_shipped: bool, stream: TextIO | None = sys.stderr) -> SpectralBasis:
+    """The offline phase into ``path``, saying on ``stream`` what it does (and showing progress).
+
+    Where ``prefer_shipped`` and a shipped controller's basis was made with these settings, that file is copied bit
+    for bit (a rebuild on another CPU differs in LAPACK's rounding, and the controllers name their basis by SHA-256);
+    else the basis is computed (~16 s on 2 cores).
+    """
+    from coevo.morphology.spectral import SpectralBasis, compute_basis
+    from coevo.rl.shipped import shipped_basis
+    from coevo.sim.myoleg import MODEL_FILE
+
+    shipped = shipped_basis(cfg) if prefer_shipped else None
+    if shipped is not None:
+        if stream is not None:
+            stream.write("copying the shipped controllers' basis, made with the same settings\n")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(shipped, path)
+        return SpectralBasis.load(path)
+    if stream is not None:
+        stream.write(f"building it (coevo basis, {cfg.samples} samples)\n")
+    basis = compute_basis(load_model(), cfg, MODEL_FILE, progress=stream is not None)
+    basis.save(path)
+    return basis
 
 
 def with_run_basis(cfg: ExperimentConfig, run_dir: Location) -> ExperimentConfig:
