@@ -58,6 +58,14 @@ def distribution_cfg(net: NetworkConfig) -> dict[str, Any]:
     return cfg
 
 
+def ar1_step(x: torch.Tensor | None, shape: tuple[int, ...], rho: float) -> torch.Tensor:
+    """The next value of unit-variance AR(1) noise, ``rho x + sqrt(1 - rho²) ξ``; a fresh draw for a new shape."""
+    fresh = torch.randn(shape)
+    if x is None or x.shape != shape:
+        return fresh  # the stationary distribution
+    return rho * x + math.sqrt(1.0 - rho**2) * fresh
+
+
 class CorrelatedGaussianDistribution(GaussianDistribution):
     """A Gaussian policy whose rollout noise is correlated across muscles and in time, with exact marginals.
 
@@ -96,16 +104,10 @@ class CorrelatedGaussianDistribution(GaussianDistribution):
         self._u: torch.Tensor | None = None
         self._v: torch.Tensor | None = None
 
-    def _step(self, x: torch.Tensor | None, shape: tuple[int, ...]) -> torch.Tensor:
-        fresh = torch.randn(shape)
-        if x is None or x.shape != shape:
-            return fresh  # the stationary distribution
-        return self.rho * x + math.sqrt(1.0 - self.rho**2) * fresh
-
     def noise(self, batch: int) -> torch.Tensor:
         """The next rollout noise ``eps`` (batch, muscles), advancing the AR(1) state."""
-        self._u = self._step(self._u, (batch, self.output_dim))
-        self._v = self._step(self._v, (batch, self.synergy_matrix.shape[1]))
+        self._u = ar1_step(self._u, (batch, self.output_dim), self.rho)
+        self._v = ar1_step(self._v, (batch, self.synergy_matrix.shape[1]), self.rho)
         return math.sqrt(1.0 - self.c) * self._u + math.sqrt(self.c) * self._v @ self.synergy_matrix.T
 
     def sample(self) -> torch.Tensor:
@@ -169,19 +171,13 @@ class LatticeDistribution(Distribution):
         self._factor = factor
         self._std = cov.diagonal().sqrt().expand_as(self._mean)
 
-    def _ar1(self, x: torch.Tensor | None, shape: tuple[int, ...]) -> torch.Tensor:
-        fresh = torch.randn(shape)
-        if x is None or x.shape != shape:
-            return fresh  # the stationary distribution
-        return self.rho * x + math.sqrt(1.0 - self.rho**2) * fresh
-
     def sample(self) -> torch.Tensor:
         """Rollouts (inference mode) draw the time-correlated noise; elsewhere a plain draw of the same Gaussian."""
         mean = self._mean
         if not torch.is_inference_mode_enabled():
             return mean + torch.randn_like(mean) @ self._tril.T
-        self._lat = self._ar1(self._lat, (mean.shape[0], self.latent_dim))
-        self._mus = self._ar1(self._mus, tuple(mean.shape))
+        self._lat = ar1_step(self._lat, (mean.shape[0], self.latent_dim), self.rho)
+        self._mus = ar1_step(self._mus, tuple(mean.shape), self.rho)
         return mean + self._lat.to(mean.dtype) @ self._factor.T + self._mus.to(mean.dtype) * self.log_std_muscle.exp()
 
     def deterministic_output(self, mlp_output: torch.Tensor) -> torch.Tensor:
