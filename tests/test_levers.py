@@ -336,6 +336,12 @@ def test_ship_copies_a_runs_checkpoint_basis_and_manifest(small_basis_file, tmp_
     assert own_basis(folder).read_bytes() == small_basis_file.read_bytes()
     facts = json.loads((folder / "manifest.json").read_text())
     assert facts["method"] == "sde" and facts["env_steps"] == 2 * 4 * 8 and facts["iteration"] == 1
+    assert facts["init"] is None and facts["total_env_steps"] == facts["env_steps"]
+    # A run continued from that controller (train.init) counts its env steps too.
+    more = load("default", [*TINY, f"design.basis={small_basis_file}", f"train.init={folder}"])
+    train(more, tmp_path / "more")
+    facts = json.loads((ship(tmp_path / "more", "more", into=tmp_path / "models") / "manifest.json").read_text())
+    assert facts["init"] == str(folder) and facts["init_env_steps"] == 64 and facts["total_env_steps"] == 128
     # Read with its own basis even where the config's path means nothing.
     controller = load_controller(folder)
     assert controller.cfg.design.basis == str(folder / "basis.npz")

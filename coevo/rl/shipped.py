@@ -89,7 +89,8 @@ def ship(run: str | Path, name: str, into: str | Path | None = None) -> Path:
     """Copy a run's newest checkpoint (and its basis) into ``coevo/models/<name>/`` (or ``into``) with a manifest.
 
     The manifest says what the controller is: its method, terrain, seed, iteration and env steps, and the mean
-    training return and episode length over the run's last 5 % of env steps.
+    training return and episode length over the run's last 5 % of env steps. A run started from another controller
+    (``train.init``) names it, and ``total_env_steps`` counts that controller's env steps too.
     """
     from coevo.results.store import load as load_table
 
@@ -111,6 +112,13 @@ def ship(run: str | Path, name: str, into: str | Path | None = None) -> Path:
     if not name or "/" in name:
         raise ConfigError(f"a shipped controller's name is a folder name, got {name!r}")
     data = checkpoint.read(run)
+    init = data["coevo"]["meta"]["config"]["train"].get("init")
+    try:
+        before = int(checkpoint.read(resolve_controller(init))["coevo"]["env_steps"]) if init else 0
+    except checkpoint.CheckpointError:
+        before = None  # the controller it started from is gone: its env steps are unknown
+    total = None if before is None else before + facts["env_steps"]
+    facts.update(init=init, init_env_steps=before, total_env_steps=total)
     folder = Path(into or models_dir()) / name
     if folder.exists():
         shutil.rmtree(folder)
