@@ -36,9 +36,7 @@ class NetworkConfig:
         "(samples inside [0, 1], never clipped), correlated (Gaussian noise correlated across muscles and in time "
         "through random synergies), lattice (noise in the actor's latent, mapped to the muscles by its last layer)",
     )
-    init_noise_std: float = option(
-        0.5, "initial std of the excitation noise (gaussian, heteroscedastic, correlated)", gt=0
-    )
+    init_noise_std: float = option(0.5, "initial std of the excitation noise (every distribution but beta)", gt=0)
     noise_std_max: float | None = option(
         None,
         "cap on the learned excitation noise std (gaussian, correlated; rsl-rl's std_range): the entropy bonus "

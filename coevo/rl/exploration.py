@@ -158,6 +158,8 @@ class LatticeDistribution(Distribution):
         self.log_std_muscle = nn.Parameter(torch.full((output_dim,), math.log(init_std * math.sqrt(1 - latent_share))))
         self._mean: torch.Tensor | None = None
         self._tril: torch.Tensor | None = None
+        self._factor: torch.Tensor | None = None
+        self._half_logdet: torch.Tensor | None = None
         self._std: torch.Tensor | None = None
         self._lat: torch.Tensor | None = None
         self._mus: torch.Tensor | None = None
@@ -168,6 +170,7 @@ class LatticeDistribution(Distribution):
         factor = self.head.weight * self.log_std_latent.exp()  # muscles × latent
         cov = factor @ factor.T + torch.diag(self.log_std_muscle.exp() ** 2)
         self._tril = torch.linalg.cholesky(cov)
+        self._half_logdet = self._tril.diagonal().log().sum()  # ½ log|Σ|, for the entropy and the log-density
         self._factor = factor
         self._std = cov.diagonal().sqrt().expand_as(self._mean)
 
@@ -206,8 +209,7 @@ class LatticeDistribution(Distribution):
     @property
     def entropy(self) -> torch.Tensor:
         """The Gaussian's entropy (the same for every row)."""
-        half_logdet = self._tril.diagonal().log().sum()
-        value = half_logdet + 0.5 * self.output_dim * (1.0 + math.log(2 * math.pi))
+        value = self._half_logdet + 0.5 * self.output_dim * (1.0 + math.log(2 * math.pi))
         return value.expand(self._mean.shape[0])
 
     @property
@@ -219,8 +221,7 @@ class LatticeDistribution(Distribution):
         """The exact log-density under the full covariance."""
         diff = (outputs - self._mean).T  # muscles × batch
         white = torch.linalg.solve_triangular(self._tril, diff, upper=False)
-        half_logdet = self._tril.diagonal().log().sum()
-        return -0.5 * (white**2).sum(dim=0) - half_logdet - 0.5 * self.output_dim * math.log(2 * math.pi)
+        return -0.5 * (white**2).sum(dim=0) - self._half_logdet - 0.5 * self.output_dim * math.log(2 * math.pi)
 
     def kl_divergence(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> torch.Tensor:
         """KL between the product of the marginals (what the storage keeps): only the adaptive schedule reads it."""
