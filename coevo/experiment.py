@@ -97,6 +97,9 @@ class PPOConfig:
         False, "rsl-rl's clipped value loss: each update moves a state's value by at most `clip` (returns are ~100s)"
     )
     max_grad_norm: float = option(1.0, "gradient norm clip", gt=0)
+    reward_scale: float = option(
+        1.0, "the learner's rewards are the task's times this (critic targets near 1; reported returns unscaled)", gt=0
+    )
 
 
 @dataclass(frozen=True)

@@ -253,6 +253,18 @@ def test_the_noise_std_cap_holds_while_the_entropy_bonus_pushes_the_std_up(tmp_p
     assert std.std_range[1] == 0.3
 
 
+def test_the_reward_scale_reaches_the_critic_but_not_the_reported_returns(tmp_path):
+    # Same seeds, so the first rollout (episodes of 10 steps) is the same: its returns are reported in the task's
+    # units either way, while the critic (initialised near 0) fits targets scaled by 0.1: a value loss ~0.01× as large.
+    runs = {}
+    for scale in (1.0, 0.1):
+        over = [*TINY, "train.iterations=1", "train.steps_per_env=16", f"train.ppo.reward_scale={scale}"]
+        train(load("fixed", over), tmp_path / str(scale))
+        runs[scale] = pd.read_parquet(tmp_path / str(scale) / "training").iloc[0]
+    assert runs[0.1]["return_mean"] == runs[1.0]["return_mean"]
+    assert runs[0.1]["loss_value"] < 0.05 * runs[1.0]["loss_value"]
+
+
 def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys):
     run = tmp_path / "old"
     shutil.copytree(OLD_RUN, run)
@@ -272,6 +284,7 @@ def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys
         ("train.symmetry.mirror_loss=-1", "train.symmetry.mirror_loss"),
         ("train.symmetry.augmentation=sometimes", "train.symmetry.augmentation"),
         ("train.network.noise_std_max=0.1", "train.network.noise_std_max"),
+        ("train.ppo.reward_scale=0", "train.ppo.reward_scale"),
         ("train.network.distribution=beta train.network.noise_std_max=1", "train.network.noise_std_max"),
         ("train.network.distribution=lattice train.network.noise_muscle_correlation=1", "noise_muscle_corr"),
     ],

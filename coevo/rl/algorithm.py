@@ -29,10 +29,16 @@ class DesignPPO(PPO):
         design: dict | None = None,
         meta: dict | None = None,
         learn_threads: int = 1,
+        reward_scale: float = 1.0,
         **kwargs: object,
     ) -> None:
-        """``design``: {"space": DesignConfig dict, "policy": DesignPolicyConfig dict}; ``meta``: checkpoint tags."""
+        """``design``: {"space": DesignConfig dict, "policy": DesignPolicyConfig dict}; ``meta``: checkpoint tags.
+
+        ``reward_scale`` multiplies the rewards PPO learns from (its critic's targets); the env's rewards, the
+        reported returns and the design policy's episode returns stay the task's.
+        """
         super().__init__(*args, **kwargs)
+        self.reward_scale = reward_scale
         self.design_cfg = design or {"space": {"space": "fixed"}, "policy": {}}
         self.meta = meta or {}
         self.learn_threads = learn_threads
@@ -69,7 +75,8 @@ class DesignPPO(PPO):
         actions = self.transition.actions
         self.clipped += int(((actions < 0.0) | (actions > 1.0)).sum())  # before rsl-rl clears the transition
         self.sampled += int(actions.numel())
-        super().process_env_step(obs, rewards, dones, extras)
+        scaled = rewards * self.reward_scale if self.reward_scale != 1.0 else rewards  # 1.0: the same tensor
+        super().process_env_step(obs, scaled, dones, extras)
         self.env_steps += int(rewards.shape[0])
 
     def take_clipped_fraction(self) -> float:

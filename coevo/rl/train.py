@@ -226,6 +226,7 @@ def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]
             "max_grad_norm": ppo.max_grad_norm,
             "schedule": ppo.schedule,
             "desired_kl": ppo.desired_kl,
+            "reward_scale": ppo.reward_scale,
             "design": {"space": to_dict(cfg.design), "policy": to_dict(t.design_policy)},
             "meta": meta,
             "learn_threads": t.learn_threads,
