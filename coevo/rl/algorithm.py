@@ -19,6 +19,9 @@ from coevo.experiment import DesignPolicyConfig
 from coevo.morphology.spaces import DesignConfig, DesignSpace, make_space
 from coevo.rl.design import DesignLearner
 
+# The algorithm-section keys DesignPPO takes beyond rsl-rl's PPO (stock PPO is given the section without them).
+EXTRA_KEYS = ("design", "meta", "learn_threads", "reward_scale")
+
 
 class DesignPPO(PPO):
     """rsl-rl PPO for the controller plus the SDE design policy (none for a 0-D space: plain PPO)."""

@@ -33,6 +33,7 @@ from tensordict import TensorDict
 from coevo.errors import InputError
 from coevo.experiment import ExperimentConfig, make_env
 from coevo.results.store import load as load_table
+from coevo.rl.algorithm import EXTRA_KEYS
 from coevo.rl.runner import Iteration, Runner
 from coevo.rl.train import design_space, runner_config, train
 
@@ -115,7 +116,7 @@ def _naive(cfg: ExperimentConfig, iterations: int, num_envs: int, folder: Path) 
     cfg = _with(cfg, steps_per_env=max(1, per_iteration // num_envs), checkpoint_every=10**6)
     env = GymLoopVecEnv(cfg.terrain, num_envs, cfg.sim.seed)
     rcfg = runner_config(cfg, {})
-    rcfg["algorithm"] = {k: v for k, v in rcfg["algorithm"].items() if k not in ("design", "meta", "learn_threads")}
+    rcfg["algorithm"] = {k: v for k, v in rcfg["algorithm"].items() if k not in EXTRA_KEYS}
     rcfg["algorithm"]["class_name"] = "rsl_rl.algorithms.PPO"  # stock PPO: no design policy
     times: list[tuple[float, float, float, float]] = []
     state = {"last": 0.0, "step": 0.0}
