@@ -78,8 +78,7 @@ class DesignPPO(PPO):
         actions = self.transition.actions
         self.clipped += int(((actions < 0.0) | (actions > 1.0)).sum())  # before rsl-rl clears the transition
         self.sampled += int(actions.numel())
-        scaled = rewards * self.reward_scale if self.reward_scale != 1.0 else rewards  # 1.0: the same tensor
-        super().process_env_step(obs, scaled, dones, extras)
+        super().process_env_step(obs, rewards * self.reward_scale, dones, extras)  # × 1.0 is exact
         self.env_steps += int(rewards.shape[0])
 
     def take_clipped_fraction(self) -> float:
