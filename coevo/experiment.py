@@ -12,6 +12,7 @@ from coevo.config import ConfigError, flatten, from_dict, load_config, option, s
 from coevo.errors import InputError
 from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
+from coevo.sim.assist import AssistConfig
 from coevo.sim.batch import SimConfig
 from coevo.sim.task import TaskConfig
 from coevo.sim.terrain import parse_terrain, terrain_group, terrain_spec, varies_per_reset
@@ -162,6 +163,7 @@ class TrainConfig:
     ppo: PPOConfig = section(PPOConfig)
     symmetry: SymmetryConfig = section(SymmetryConfig)
     design_policy: DesignPolicyConfig = section(DesignPolicyConfig)
+    assist: AssistConfig = section(AssistConfig)
 
     def validate(self, prefix: str = "") -> None:
         """Cross-field checks."""

@@ -18,6 +18,7 @@ from coevo.rl import checkpoint
 from coevo.rl.evaluate import evaluate, load_controller
 from coevo.rl.exploration import CorrelatedGaussianDistribution, LatticeDistribution
 from coevo.rl.train import train
+from coevo.sim.assist import AssistConfig
 from coevo.sim.mirror import augment, myoleg_mirror
 from coevo.sim.myoleg import load_model
 from coevo.sim.task import TaskConfig, WalkTask
@@ -287,12 +288,62 @@ def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys
         ("train.ppo.reward_scale=0", "train.ppo.reward_scale"),
         ("train.network.distribution=beta train.network.noise_std_max=1", "train.network.noise_std_max"),
         ("train.network.distribution=lattice train.network.noise_muscle_correlation=1", "noise_muscle_corr"),
+        ("train.assist.until=0", "train.assist.until"),
+        ("train.assist.strength=-1", "train.assist.strength"),
     ],
 )
 def test_a_bad_lever_value_is_a_one_line_error(override, message, capsys):
     assert main(["train", "--config", "fixed", *(a for o in override.split() for a in ("--set", o))]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
+
+
+# -- the balance-assistance curriculum ----------------------------------------------------------------------------
+
+
+def _excited(strength: float, first: float | None = None) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """30 control steps of weak random excitation: the pelvis's largest lateral offset and trunk tilt (degrees)."""
+    env = MyoLegVecEnv("walk", SimConfig(num_envs=2, threads=1))
+    if first is not None:
+        env.set_assist(AssistConfig(), first)
+    env.set_assist(AssistConfig(), strength)
+    rng = np.random.default_rng(0)
+    lateral, tilt = 0.0, 0.0
+    for _ in range(30):
+        env.step(torch.as_tensor(rng.uniform(0, 0.3, (2, env.num_actions)), dtype=torch.float32))
+        for d in env.batch.datas:
+            lateral = max(lateral, abs(d.qpos[0]))
+            tilt = max(tilt, float(np.degrees(np.arccos(np.clip(d.xmat[1][8], -1, 1)))))
+    qpos = np.array([d.qpos.copy() for d in env.batch.datas])
+    wrench = np.array([d.xfrc_applied.copy() for d in env.batch.datas])
+    env.close()
+    return lateral, tilt, qpos, wrench
+
+
+def test_the_assistant_holds_the_pelvis_to_its_line_and_the_trunk_upright():
+    free_lateral, free_tilt, free_qpos, free_wrench = _excited(0.0)
+    lateral, tilt, _, wrench = _excited(1.0)
+    assert lateral < 0.6 * free_lateral and tilt < 0.6 * free_tilt
+    assert np.abs(wrench).max() > 0 and not free_wrench.any()
+    # Switched off before the first step, it leaves no force behind: the simulation is the unassisted one, bit for bit.
+    _, _, qpos, wrench = _excited(0.0, first=1.0)
+    np.testing.assert_array_equal(qpos, free_qpos)
+    assert not wrench.any()
+
+
+def test_the_assistance_fades_over_its_share_of_the_run_and_a_resumed_run_keeps_the_schedule(tmp_path):
+    over = [*TINY, "train.iterations=4", "train.assist.strength=1", "train.assist.until=1"]
+    run = tmp_path / "run"
+    train(load("fixed", over), run)
+    rows = pd.read_parquet(run / "training").sort_values("iteration")
+    assert rows["assist"].tolist() == [1.0, 0.75, 0.5, 0.25]
+    for path in checkpoint.checkpoints(run)[-2:]:  # as if it had stopped after iteration 1
+        path.unlink()
+    train(load("fixed", over), run, resume=True)
+    rows = pd.read_parquet(run / "training").sort_values("iteration")
+    assert rows["iteration"].tolist() == [0, 1, 2, 3] and rows["assist"].tolist() == [1.0, 0.75, 0.5, 0.25]
+    train(load("fixed", [*TINY, "train.iterations=1"]), tmp_path / "plain")  # the default: no assistance
+    assert (pd.read_parquet(tmp_path / "plain" / "training")["assist"] == 0).all()
 
 
 # -- the shipped controllers ---------------------------------------------------------------------------------------

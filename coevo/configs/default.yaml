@@ -90,6 +90,13 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     max_age: 20        # iterations before an episode is dropped
     min_episodes: 16
     baseline_decay: 0.95
+  assist:              # a curriculum, off by default: balance forces on the pelvis that fade out (coevo.sim.assist)
+    strength: 0.0      # share of the gains below at the start (0 = off)
+    until: 0.5         # share of the run's iterations after which it is gone (linear fade)
+    lateral_stiffness: 1000.0  # N/m towards the pelvis's starting line (world x)
+    lateral_damping: 200.0     # N s/m
+    upright_stiffness: 500.0   # N m/rad turning the trunk upright (roll, pitch)
+    upright_damping: 50.0      # N m s/rad
 
 sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fine-tune a shared controller
   generations: 40      # unless env_steps is set (~30 min on 2 cores with the pretraining below, estimated)

@@ -52,7 +52,7 @@ def _table(*columns: tuple[str, pa.DataType]) -> pa.Schema:
 #: The tables coevo writes, by name: (schema version, Arrow schema). The README documents every column.
 TABLES: dict[str, tuple[int, pa.Schema]] = {
     "training": (
-        4,
+        5,
         _table(
             ("iteration", _I),
             ("env_steps", _I),
@@ -84,6 +84,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("action_clipped", _F),
             ("loss_symmetry", _F),
             *_PER_TERRAIN,
+            ("assist", _F),
         ),  # fmt: skip
     ),
     "candidates": (
@@ -194,6 +195,7 @@ ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {
     ("training", 3): [("design_latent_clipped", _F)],
     ("generations", 2): _UPDATE,
     ("training", 4): _PER_TERRAIN,
+    ("training", 5): [("assist", _F)],
     ("candidates", 3): _PER_TERRAIN,
     ("evaluations", 2): [("terrain_kind", _S)],
     ("finals", 2): _PER_TERRAIN,

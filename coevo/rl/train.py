@@ -344,8 +344,10 @@ class _Recorder:
             "action_std": rec.action_std,
             "action_clipped": alg.take_clipped_fraction(),
             **per_terrain_returns(ep),
+            "assist": env.assist_strength,
         }
         self.writer.append([row])
+        env.set_assist(self.cfg.train.assist, self.cfg.train.assist.strength_at(rec.it + 1, rec.total_it))
         if n_ep:
             self.last_return = row["return_mean"]
         self.session_its += 1
@@ -501,6 +503,7 @@ def _train(
         env.reset()  # the episodes in flight at the checkpoint start afresh (their designs drawn again)
     total = cfg.train.total_iterations(cfg.sim.num_envs)
     remaining = total - start_it
+    env.set_assist(cfg.train.assist, cfg.train.assist.strength_at(start_it, total))
     try:
         if remaining > 0:
             recorder.start(runner)

@@ -37,6 +37,7 @@ import numpy as np
 from coevo.config import option
 from coevo.errors import InputError
 from coevo.morphology.triad import MuscleParams
+from coevo.sim.assist import BalanceAssist
 from coevo.sim.terrain import (
     KINDS,
     heights,
@@ -163,6 +164,17 @@ class SimBatch:
             place_terrain_geom(m, next(iter(self.mix)))
         self._placed = [first] * len(self._models)  # the kind whose placement each thread model holds
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        self.assist: BalanceAssist | None = None
+        self.assist_strength = 0.0
+
+    def set_assist(self, assist: BalanceAssist | None, strength: float) -> None:
+        """Balance assistance (:mod:`coevo.sim.assist`) at ``strength`` from the next control step; 0 or None: none."""
+        if assist is None or strength == 0:
+            if self.assist is not None and self.assist_strength:
+                for d in self.datas:
+                    self.assist.apply(d, 0.0)
+            strength = 0.0
+        self.assist, self.assist_strength = assist, float(strength)
 
     def close(self) -> None:
         """Stop the thread pool."""
@@ -271,6 +283,8 @@ class SimBatch:
         for i in ids:
             m, d = self.model(i), self.datas[i]
             d.ctrl[:] = ctrl[i]  # between mj_step1 and mj_step2, as MuJoCo allows
+            if self.assist_strength:
+                self.assist.apply(d, self.assist_strength)
             mujoco.mj_step2(m, d)
             if nstep > 1:
                 mujoco.mj_step(m, d, nstep - 1)

@@ -38,6 +38,7 @@ from tensordict import TensorDict  # noqa: E402
 
 from coevo.errors import InputError
 from coevo.morphology.triad import LOWER, UPPER, clip_triads
+from coevo.sim.assist import AssistConfig, BalanceAssist
 from coevo.sim.batch import SimBatch, SimConfig
 from coevo.sim.designs import DesignSource
 from coevo.sim.mirror import Mirror
@@ -104,6 +105,7 @@ class MyoLegVecEnv(VecEnv):
         self.diverged_total = 0
         self.step_seconds = 0.0  # wall time spent inside step(), for the training time split
         self.design_source: DesignSource | None = None
+        self._assist: BalanceAssist | None = None
         if designs is not None:
             self.set_designs(designs)
         self.reset()
@@ -288,6 +290,19 @@ class MyoLegVecEnv(VecEnv):
             torch.as_tensor(dones, device=self.device),
             extras,
         )
+
+    def set_assist(self, cfg: AssistConfig, strength: float) -> None:
+        """Balance assistance (a training curriculum, :mod:`coevo.sim.assist`): ``cfg``'s gains times ``strength``."""
+        if strength < 0:
+            raise InputError(f"assist strength must be >= 0, got {strength}")
+        if strength and (self._assist is None or self._assist.cfg != cfg):
+            self._assist = BalanceAssist(self.batch.model(0), cfg, self.task_cfg.reset_keyframe)
+        self.batch.set_assist(self._assist, strength)
+
+    @property
+    def assist_strength(self) -> float:
+        """The balance assistance's strength now (0: none)."""
+        return self.batch.assist_strength
 
     @functools.cached_property
     def mirror(self) -> Mirror:
