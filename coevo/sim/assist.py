@@ -2,8 +2,8 @@
 
 A curriculum after Yu, Turk & Liu (2018, "Learning symmetric and low-energy locomotion"), who trained walking
 with a mirror loss and a virtual assistant whose forces fade out during training. coevo's controllers learn to
-step forward but fall *sideways* (README, "How it falls"), so the assistant here acts in the frontal plane and on
-the trunk's tilt only: a spring-damper pulling the pelvis back towards the line it started on (world x, across the
+step forward but fall *sideways* (README, "How it falls"), so the assistant here acts against lateral drift and the
+trunk's tilt only: a spring-damper pulling the pelvis back towards the line it started on (world x, across the
 walking direction) and a spring-damper turning the trunk upright (roll and pitch; yaw and forward motion are left
 alone, so it neither propels nor steers). The wrench is computed from the state at the start of each control
 step and held for its physics steps, like the excitations.
