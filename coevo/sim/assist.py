@@ -55,7 +55,7 @@ class BalanceAssist:
         rot = np.empty(9)
         mujoco.mju_quat2Mat(rot, q0)
         # The root frame's axis that points up at the keyframe: "upright" is that axis along world z again.
-        self._up_local = rot.reshape(3, 3).T @ np.array([0.0, 0.0, 1.0])
+        self._up = tuple((rot.reshape(3, 3).T @ np.array([0.0, 0.0, 1.0])).tolist())
         self._rot = np.empty(9)
 
     def apply(self, data: mujoco.MjData, strength: float) -> None:
@@ -64,13 +64,23 @@ class BalanceAssist:
         if strength == 0:
             wrench[:] = 0.0
             return
+        # Scalar arithmetic on Python floats: numpy's per-call overhead on 3-vectors cost 7 % of a control step.
         c = self.cfg
         mujoco.mju_quat2Mat(self._rot, data.qpos[3:7])
-        rot = self._rot.reshape(3, 3)
-        up = rot @ self._up_local
-        omega = rot @ data.qvel[3:6]  # a free joint's angular velocity is in its body frame
-        omega[2] = 0.0  # yaw is the controller's
-        wrench[:3] = 0.0
-        wrench[0] = -strength * (c.lateral_stiffness * data.qpos[0] + c.lateral_damping * data.qvel[0])
-        # up × ẑ has the length sin(tilt) and turns up towards ẑ about a horizontal axis.
-        wrench[3:] = strength * (c.upright_stiffness * np.cross(up, (0.0, 0.0, 1.0)) - c.upright_damping * omega)
+        r = self._rot.tolist()
+        u0, u1, u2 = self._up
+        x, _, _, _, _, _, _ = data.qpos[:7].tolist()
+        vx, _, _, w0, w1, w2 = data.qvel[:6].tolist()  # a free joint's angular velocity is in its body frame
+        up_x = r[0] * u0 + r[1] * u1 + r[2] * u2
+        up_y = r[3] * u0 + r[4] * u1 + r[5] * u2
+        omega_x = r[0] * w0 + r[1] * w1 + r[2] * w2  # world roll and pitch rates; yaw is the controller's
+        omega_y = r[3] * w0 + r[4] * w1 + r[5] * w2
+        # up × ẑ = (up_y, −up_x, 0) has the length sin(tilt) and turns up towards ẑ about a horizontal axis.
+        wrench[:] = (
+            -strength * (c.lateral_stiffness * x + c.lateral_damping * vx),
+            0.0,
+            0.0,
+            strength * (c.upright_stiffness * up_y - c.upright_damping * omega_x),
+            strength * (-c.upright_stiffness * up_x - c.upright_damping * omega_y),
+            0.0,
+        )
