@@ -294,6 +294,13 @@ class _Recorder:
         self.runner = runner
         self.last = time.perf_counter()
         self.last_step_s = runner.env.step_seconds
+        self._assist(runner.current_learning_iteration)
+
+    def _assist(self, iteration: int) -> None:
+        """The balance assistance (``train.assist``) for the rollouts of ``iteration``."""
+        assist = self.cfg.train.assist
+        total = self.cfg.train.total_iterations(self.cfg.sim.num_envs)
+        self.runner.env.set_assist(assist, assist.strength_at(iteration, total))
 
     def __call__(self, rec: Iteration) -> None:
         alg = self.runner.alg
@@ -347,7 +354,7 @@ class _Recorder:
             "assist": env.assist_strength,
         }
         self.writer.append([row])
-        env.set_assist(self.cfg.train.assist, self.cfg.train.assist.strength_at(rec.it + 1, rec.total_it))
+        self._assist(rec.it + 1)
         if n_ep:
             self.last_return = row["return_mean"]
         self.session_its += 1
@@ -503,7 +510,6 @@ def _train(
         env.reset()  # the episodes in flight at the checkpoint start afresh (their designs drawn again)
     total = cfg.train.total_iterations(cfg.sim.num_envs)
     remaining = total - start_it
-    env.set_assist(cfg.train.assist, cfg.train.assist.strength_at(start_it, total))
     try:
         if remaining > 0:
             recorder.start(runner)
