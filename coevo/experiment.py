@@ -59,6 +59,13 @@ class NetworkConfig:
     )
     noise_synergies: int = option(8, "correlated: number of random synergies the shared noise is drawn in", ge=1)
     noise_latent_dim: int = option(128, "lattice: size of the actor's latent the noise is drawn in", ge=1)
+    beta_init_mean: float | None = option(
+        None,
+        "beta: the mean excitation every muscle starts at (its alpha near 1, the widest unimodal Beta of that "
+        "mean; null: rsl-rl's start, about 0.5 for every muscle)",
+        gt=0,
+        lt=1,
+    )
     obs_normalization: bool = option(True, "running mean/std normalisation of the observations (actor and critic)")
 
     def validate(self, prefix: str = "") -> None:
@@ -67,6 +74,10 @@ class NetworkConfig:
             raise ConfigError(
                 f"config key '{prefix}.noise_std_max': a cap on the std of gaussian or correlated noise, "
                 f"not of {self.distribution}"
+            )
+        if self.beta_init_mean is not None and self.distribution != "beta":
+            raise ConfigError(
+                f"config key '{prefix}.beta_init_mean': the start of a beta distribution, not of {self.distribution}"
             )
         if self.distribution == "lattice" and self.noise_muscle_correlation >= 1:
             raise ConfigError(

@@ -195,12 +195,13 @@ def test_lattice_is_the_gaussian_its_log_probability_says_and_drifts_in_time():
         ["train.network.distribution=gaussian"],
         ["train.network.distribution=heteroscedastic"],
         ["train.network.distribution=beta"],
+        ["train.network.distribution=beta", "train.network.beta_init_mean=0.2"],
         ["train.network.distribution=correlated", "train.network.noise_time_correlation=0.8",
          "train.network.noise_muscle_correlation=0.5"],
         ["train.network.distribution=lattice", "train.network.noise_latent_dim=16"],
         ["train.symmetry.augmentation=true", "train.symmetry.mirror_loss=0.5"],
     ],
-    ids=["gaussian", "heteroscedastic", "beta", "correlated", "lattice", "symmetry"],
+    ids=["gaussian", "heteroscedastic", "beta", "beta_low", "correlated", "lattice", "symmetry"],
 )  # fmt: skip
 def test_each_lever_trains_checkpoints_and_resumes(levers, small_basis_file, tmp_path):
     cfg = load("default", [*TINY, f"design.basis={small_basis_file}", *levers])
@@ -239,6 +240,28 @@ def test_beta_samples_stay_in_range_and_reach_the_envs_unclipped(tmp_path):
     assert samples.min() >= 0.0 and samples.max() <= 1.0
     np.testing.assert_array_equal(env._check_actions(samples), samples.numpy().astype(np.float64))
     env.close()
+
+
+def test_a_beta_started_low_starts_every_muscle_at_that_mean_excitation(tmp_path):
+    # rsl-rl's Beta starts every muscle near 0.5; beta_init_mean moves that start and nothing else.
+    means = {}
+    for over in ([], ["train.network.beta_init_mean=0.15"]):
+        cfg = load("fixed", [*TINY, "train.network.distribution=beta", "train.iterations=1", *over])
+        run = tmp_path / str(len(over))
+        train(cfg, run)
+        assert (pd.read_parquet(run / "training")["action_clipped"] == 0).all()
+        env = MyoLegVecEnv("walk", SimConfig(num_envs=8, threads=1))
+        actor = load_controller(run).actor
+        torch.manual_seed(0)
+        with torch.no_grad():
+            actor.distribution.update(actor.mlp(actor.get_latent(env.get_observations())))
+            draws = torch.stack([actor.distribution.sample() for _ in range(200)])
+        env.close()
+        assert draws.min() >= 0.0 and draws.max() <= 1.0
+        means[len(over)] = (float(actor.distribution.mean.mean()), float(draws.mean()))
+    assert abs(means[0][0] - 0.5) < 0.1  # rsl-rl's own start
+    assert abs(means[1][0] - 0.15) < 0.03 and abs(means[1][1] - 0.15) < 0.03  # one update moves it little
+    assert type(load_controller(tmp_path / "1").actor.distribution).__name__ == "MuscleBetaDistribution"
 
 
 def test_the_noise_std_cap_holds_while_the_entropy_bonus_pushes_the_std_up(tmp_path):
@@ -288,6 +311,8 @@ def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys
         ("train.ppo.reward_scale=0", "train.ppo.reward_scale"),
         ("train.network.distribution=beta train.network.noise_std_max=1", "train.network.noise_std_max"),
         ("train.network.distribution=lattice train.network.noise_muscle_correlation=1", "noise_muscle_corr"),
+        ("train.network.beta_init_mean=0.2", "train.network.beta_init_mean"),
+        ("train.network.distribution=beta train.network.beta_init_mean=1", "train.network.beta_init_mean"),
         ("train.assist.until=0", "train.assist.until"),
         ("train.assist.strength=-1", "train.assist.strength"),
     ],

@@ -15,7 +15,7 @@ import math
 from typing import Any
 
 import torch
-from rsl_rl.modules import GaussianDistribution
+from rsl_rl.modules import BetaDistribution, GaussianDistribution
 from rsl_rl.modules.distribution import Distribution
 from torch import nn
 from torch.distributions import Normal
@@ -37,6 +37,8 @@ def distribution_cfg(net: NetworkConfig) -> dict[str, Any]:
     cfg: dict[str, Any] = {"class_name": CLASSES[net.distribution]}
     if net.distribution == "beta":
         cfg["action_range"] = (0.0, 1.0)  # muscle excitations
+        if net.beta_init_mean is not None:
+            cfg.update(class_name="coevo.rl.exploration:MuscleBetaDistribution", init_mean=net.beta_init_mean)
     elif net.distribution == "heteroscedastic":
         cfg.update(init_std=net.init_noise_std, std_type="log")  # a log head cannot go negative
     else:
@@ -56,6 +58,39 @@ def distribution_cfg(net: NetworkConfig) -> dict[str, Any]:
             synergies=net.noise_synergies,
         )
     return cfg
+
+
+class MuscleBetaDistribution(BetaDistribution):
+    """rsl-rl's Beta over excitations, started at a chosen mean excitation instead of about 0.5.
+
+    rsl-rl starts every muscle near Beta(1.69, 1.69), a mean excitation of 0.5: a co-contracted, stiff body. Here the
+    heads' biases start α at 1.1 (near its floor of 1, so the widest unimodal Beta of the mean) and β at
+    α (1 − m) / m, so every muscle's mean excitation starts at ``init_mean`` m; the β head's weights start at zero
+    as rsl-rl's do, the α head's keep their random start (muscles differ a little). Only the start changes.
+    """
+
+    ALPHA0 = 1.1
+
+    def __init__(self, output_dim: int, action_range: tuple[float, float] = (0.0, 1.0), init_mean: float = 0.2) -> None:
+        """``init_mean`` ∈ (0, 1): the mean excitation (in [0, 1], before ``action_range``) every muscle starts at."""
+        super().__init__(output_dim, action_range=action_range)
+        if not 0.0 < init_mean < 1.0:
+            raise ValueError(f"init_mean must be in (0, 1), got {init_mean}")
+        self.init_mean = float(init_mean)
+
+    def init_mlp_weights(self, mlp: nn.Module) -> None:
+        """Zero the β head (as rsl-rl) and set both heads' biases for the chosen mean."""
+        super().init_mlp_weights(mlp)
+        beta0 = self.ALPHA0 * (1.0 - self.init_mean) / self.init_mean
+
+        def raw(value: float) -> float:  # softplus⁻¹(value − 1): the head's output that gives this parameter
+            x = value - 1.0
+            return x + math.log(-math.expm1(-x))
+
+        with torch.no_grad():
+            last = mlp[-2]
+            last.bias[: self.output_dim] = raw(self.ALPHA0)
+            last.bias[self.output_dim :] = raw(beta0)
 
 
 def ar1_step(x: torch.Tensor | None, shape: tuple[int, ...], rho: float) -> torch.Tensor:
