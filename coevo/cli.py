@@ -598,7 +598,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results/final", help="folder of the finals table (a path or URI)")
 
     p = add("study", cmd_study, "a grid of training runs and sweeps (a study file) as Ray tasks, resumable")
-    p.add_argument("study", nargs="?", help="a study file, or a shipped study (coevo/studies/: paper, debug, small)")
+    p.add_argument(
+        "study",
+        nargs="?",
+        help="a study file, or a shipped study (coevo/studies/: compare, debug, paper, small, terrains, universal)",
+    )
     p.add_argument("--out", help="the study's results root, a path or a URI (default: results/study-<name>)")
     p.add_argument("--resume", metavar="ROOT", help="finish the study stored in ROOT (skips complete runs)")
     p.add_argument("--local", action="store_true", help="start Ray on this machine (loopback), ignoring RAY_ADDRESS")

@@ -205,6 +205,17 @@ def test_the_body_by_terrain_matrix_averages_seeds_per_ground():
         {"entrant": "stair", "return_walk": 1.0, "return_rough": 2.0, "return_hilly": nan, "return_stair": 9.0},
     ])  # fmt: skip
     m = terrain_matrix(finals).set_index("entrant")
-    assert list(m.columns) == ["walk", "rough", "stair", "mean"]  # hilly was not met by any body
+    assert list(m.columns) == ["walk", "rough", "stair", "mean", "seeds"]  # hilly was not met by any body
+    assert m.loc["universal", "seeds"] == 2 and m.loc["stair", "seeds"] == 1
     assert m.loc["universal", "walk"] == 20.0 and m.loc["universal", "mean"] == pytest.approx((20 + 30 + 6) / 3)
     assert m.loc["stair", "stair"] == 9.0
+    # A study's run ids carry their seed: walk-seed0 and walk-seed1 are one search, cma-walk-seed10 keeps its 10.
+    study = pd.DataFrame([
+        {"entrant": "walk-seed0", "seed": 0, "return_walk": 1.0, "return_stair": 3.0},
+        {"entrant": "walk-seed1", "seed": 1, "return_walk": 3.0, "return_stair": 5.0},
+        {"entrant": "universal-seed1", "seed": 1, "return_walk": 2.0, "return_stair": 2.0},
+        {"entrant": "seed1-walk", "seed": 0, "return_walk": 7.0, "return_stair": 7.0},
+    ])  # fmt: skip
+    m = terrain_matrix(study).set_index("entrant")
+    assert list(m.index) == ["walk", "universal", "seed1-walk"]
+    assert m.loc["walk", "walk"] == 2.0 and m.loc["walk", "seeds"] == 2 and m.loc["universal", "stair"] == 2.0

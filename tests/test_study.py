@@ -10,6 +10,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import psutil
 import pytest
 import yaml
@@ -84,6 +85,12 @@ def test_the_shipped_studies_are_valid():
     mixed = next(r for r in terrains.runs if r.run_id == "mixed")
     specialists = sum(r.budget for r in terrains.runs if r.run_id != "mixed")
     assert mixed.budget == pytest.approx(specialists, rel=0.01)  # equal total env steps, to whole iterations
+    # One body for every ground: the mix's sweep and each terrain's own, 3 seeds, every final body on the mix.
+    universal = load_study("universal")
+    assert len(universal.runs) == 15 and {r.budget for r in universal.runs} == {300_000}
+    assert {r.cfg.terrain for r in universal.runs} == {"walk", "rough", "hilly", "stair", universal.final.terrain}
+    assert universal.final.terrain == "walk:0.25+rough:0.25+hilly:0.25+stair:0.25"
+    assert {r.cfg.sweep.controller for r in universal.runs} == {"sde"} and universal.final.controller == "sde"
 
 
 @pytest.mark.parametrize(
@@ -306,6 +313,31 @@ def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny
     assert (tmp_path / "report" / "study_differences.csv").is_file()
 
 
+def test_a_final_step_on_a_mix_puts_every_body_on_every_ground(tiny_study, tmp_path):
+    # final.terrain: a walk sweep's best body is fine-tuned and evaluated on walk and stair (a universal matrix's row).
+    from coevo.experiment import load
+    from coevo.rl.train import train
+
+    ctl = tmp_path / "ctl"
+    train(load(str(tmp_path / "tiny.yaml"), ["train.iterations=2", "train.learn_threads=1"]), ctl)
+    study = {
+        "name": "mix", "base": "tiny.yaml", "kind": "sweep",
+        "set": {"train.learn_threads": 1, "sweep.controller": str(ctl), "sweep.generations": 1,
+                "task.terrain_obs": False},
+        "final": {"iterations": 1, "episodes": 2, "controller": str(ctl), "terrain": "walk+stair"},
+        "grid": {"design": ["fixed"], "sweep.seed": [3]},
+    }  # fmt: skip
+    path = tmp_path / "mix.yaml"
+    path.write_text(yaml.safe_dump(study, sort_keys=False))
+    assert load_study(path).final.terrain == "walk:0.5+stair:0.5"  # canonical in the plan
+    root = tmp_path / "root"
+    assert run_study(load_study(path), root)["ok"] == 1
+    row = load_table(root, "finals").iloc[0]
+    assert row.entrant == "fixed-seed3" and row.seed == 3 and row.terrain == "walk:0.5+stair:0.5"
+    assert load_table(root, "runs").iloc[0].terrain == "walk"  # the search ran on its own ground
+    assert np.isfinite(row.return_walk) and np.isfinite(row.return_stair) and np.isnan(row.return_rough)
+
+
 @pytest.mark.parametrize(
     ("final", "message"),
     [
@@ -313,6 +345,7 @@ def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny
         ({"episodes": 0}, "final.episodes must be an integer >= 1"),
         ({"controller": "nowhere"}, "final.controller: checkpoint not found: nowhere"),
         ({"rounds": 3}, "final: unknown key 'rounds'"),
+        ({"terrain": "moon"}, "final.terrain: .*unknown terrain 'moon'"),
     ],
 )
 def test_a_bad_final_step_is_a_one_line_error(final, message, tmp_path, capsys):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -197,17 +198,27 @@ def terrain_bodies(bodies: dict[str, dict[str, Any]], muscle_names: list[str]) -
     return pd.DataFrame(rows)
 
 
+def search_label(entrant: str, seed: int) -> str:
+    """The search a finals row's body came from: its label without the seed (a study's run ids carry it, ``-seed1``)."""
+    return re.sub(rf"(^|-)seed{int(seed)}(?=-|$)", "", entrant).strip("-") or entrant
+
+
 def terrain_matrix(finals: pd.DataFrame) -> pd.DataFrame:
     """Bodies × terrains: each finals row's return per terrain kind (its ``return_<kind>`` columns), mean over seeds.
 
-    Rows are the entrants (their labels); columns the kinds any row was evaluated on. For bodies evaluated on a mix
-    (``coevo final --set terrain=walk+rough+hilly+stair``), so each body meets every ground after the same
-    fine-tuning.
+    Rows are the searches (the entrants' labels without their seed, so a study's ``walk-seed0`` … ``walk-seed2`` are
+    one row, ``walk``); columns the kinds any row was evaluated on, their mean, and the seeds averaged. For bodies
+    evaluated on a mix (``coevo final --set terrain=walk+rough+hilly+stair``, or a study's ``final.terrain``), so each
+    body meets every ground after the same fine-tuning.
     """
     from coevo.sim.terrain import KINDS
 
     cols = [f"return_{k}" for k in KINDS if f"return_{k}" in finals and finals[f"return_{k}"].notna().any()]
-    table = finals.groupby("entrant", sort=False)[cols].mean()
+    seeds = finals["seed"] if "seed" in finals else pd.Series(0, index=finals.index)
+    search = [search_label(e, s) for e, s in zip(finals["entrant"], seeds, strict=True)]
+    grouped = finals.assign(entrant=search).groupby("entrant", sort=False)
+    table = grouped[cols].mean()
     table.columns = [c.removeprefix("return_") for c in cols]
     table["mean"] = table.mean(axis=1)
+    table["seeds"] = grouped.size()
     return table.reset_index()

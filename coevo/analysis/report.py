@@ -300,7 +300,7 @@ def _comparison(root: Location, runs: pd.DataFrame, section: StudySection, out: 
     bodies = load(root, "finals")
     section.tables["study final bodies"] = comparison.final_bodies(bodies)
     matrix = comparison.terrain_matrix(bodies)
-    if matrix.shape[1] > 3:  # entrant, mean and two terrains or more: bodies met several grounds
+    if matrix.shape[1] > 4:  # entrant, mean, seeds and two terrains or more: bodies met several grounds
         section.tables["study body x terrain"] = matrix
     section.tables["study differences"] = comparison.differences(bodies)
     tables = {}

@@ -37,13 +37,14 @@ from coevo.experiment import ExperimentConfig, changes, load, method_name, resol
 from coevo.location import Location, is_uri
 from coevo.results.store import load as load_table
 from coevo.results.store import write_part
+from coevo.sim.terrain import terrain_spec
 
 PLAN = "study-plan.json"
 PLAN_FORMAT = 1
 KINDS = ("train", "sweep")
 _STUDY_KEYS = {"name", "description", "base", "set", "kind", "budget", "attempts", "parallel", "grid", "grids", "runs",
                "final"}  # fmt: skip
-_FINAL_KEYS = {"iterations", "episodes", "controller"}
+_FINAL_KEYS = {"iterations", "episodes", "controller", "terrain"}
 _GRID_KEYS = {"name", "axes", "kind", "budget", "set", "prefix"}
 _ROW_KEYS = {"name", "design", "kind", "budget", "set"}
 
@@ -105,6 +106,7 @@ class FinalStep:
     iterations: int = 50
     episodes: int = 8
     controller: str | None = None  # a checkpoint, run folder or shipped name (None: sweep.controller, else shipped)
+    terrain: str | None = None  # the ground (a terrain or a mix) every final body meets (None: each run's own)
 
 
 def _final_step(value: Any, where: str) -> FinalStep | None:
@@ -124,6 +126,11 @@ def _final_step(value: Any, where: str) -> FinalStep | None:
             resolve_controller(step.controller)
         except InputError as err:
             raise ConfigError(f"{where}: final.controller: {err}") from None
+    if step.terrain is not None:
+        try:
+            step = dataclasses.replace(step, terrain=terrain_spec(step.terrain))  # one canonical text in the plan
+        except InputError as err:
+            raise ConfigError(f"{where}: final.terrain: {err}") from None
     return step
 
 
@@ -428,6 +435,8 @@ def execute(
         if where.local is None:
             raise InputError(f"{folder}: a study's final step reads its runs from a local or shared folder")
         seed = cfg.train.seed if kind == "train" else cfg.sweep.seed
+        if step.terrain is not None:  # e.g. every search's body on the same mix (a universal body's matrix)
+            cfg = dataclasses.replace(cfg, terrain=step.terrain)
         row = final(cfg, str(where.local), where.parent, step.iterations, step.episodes, seed=seed,
                     label=where.name, controller=step.controller)  # fmt: skip
         figures["final_body_return"] = row["return_mean"]
