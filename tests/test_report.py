@@ -191,6 +191,24 @@ def test_the_comparison_tells_a_clear_difference_from_seed_noise():
     assert steps.loc[4.5, "reached"] == 1 and steps.loc[4.5, "median_env_steps"] == 20
 
 
+def test_searches_whose_bodies_met_another_ground_are_told_apart_by_where_they_searched():
+    import pandas as pd
+
+    from coevo.analysis.comparison import final_bodies, with_entrants
+
+    mix = "walk:0.5+stair:0.5"
+    finals = pd.DataFrame({
+        "kind": ["sweep"] * 4 + ["train"], "method": ["sde"] * 5, "terrain": [mix] * 4 + ["walk"],
+        "searched_on": [mix, mix, "stair", "stair", "walk"], "return_mean": [10.0, 20.0, 5.0, 7.0, 3.0],
+        "return_before": 0.0, "length_mean": 10.0, "fell_fraction": 1.0,
+    })  # fmt: skip
+    names = with_entrants(finals)["entrant_name"].tolist()
+    assert names == ["CMA-ES spectral"] * 2 + ["CMA-ES spectral (searched on stair)"] * 2 + ["design policy"]
+    table = final_bodies(finals).set_index("entrant")
+    assert table.loc["CMA-ES spectral", "return_mean"] == 15.0 and table.loc["CMA-ES spectral", "seeds"] == 2
+    assert table.loc["CMA-ES spectral (searched on stair)", "return_mean"] == 6.0
+
+
 def test_the_body_by_terrain_matrix_averages_seeds_per_ground():
     import math
 

@@ -43,10 +43,25 @@ def _terrains(names: Any) -> list[str]:
     return terrain_order(list(names))
 
 
+def ground(spec: str) -> str:
+    """A terrain or mix as a short label: ``stair``, or ``walk+rough+hilly+stair`` for a mix (weights dropped)."""
+    from coevo.sim.terrain import parse_terrain
+
+    return "+".join(parse_terrain(spec))
+
+
 def with_entrants(finals: pd.DataFrame) -> pd.DataFrame:
-    """The finals table with an ``entrant_name`` column."""
-    return finals.assign(entrant_name=[entrant_name(k, m) for k, m in zip(finals["kind"], finals["method"],
-                                                                          strict=True)])  # fmt: skip
+    """The finals table with an ``entrant_name`` column.
+
+    With a ``searched_on`` column (a study's runs' own terrain, when its final step put every body on another
+    ground, as the ``universal`` study does) the searches are told apart by where they searched:
+    ``CMA-ES spectral (searched on stair)``.
+    """
+    names = [entrant_name(k, m) for k, m in zip(finals["kind"], finals["method"], strict=True)]
+    if "searched_on" in finals:
+        names = [n if not isinstance(s, str) or s == t else f"{n} (searched on {ground(s)})"
+                 for n, s, t in zip(names, finals["searched_on"], finals["terrain"], strict=True)]  # fmt: skip
+    return finals.assign(entrant_name=names)
 
 
 def final_bodies(finals: pd.DataFrame) -> pd.DataFrame:
@@ -175,8 +190,9 @@ def mean_bodies(finals: pd.DataFrame, muscle_names: list[str]) -> dict[str, dict
         here = finals[finals["terrain"] == terrain]
         for name in _order(here["entrant_name"]):
             bodies = [body_groups(r, muscle_names) for _, r in here[here["entrant_name"] == name].iterrows()]
-            out[f"{name} on {terrain}"] = {g: {p: float(np.mean([b[g][p] for b in bodies])) for p in bodies[0][g]}
-                                           for g in bodies[0]}  # fmt: skip
+            out[f"{name} on {ground(terrain)}"] = {
+                g: {p: float(np.mean([b[g][p] for b in bodies])) for p in bodies[0][g]} for g in bodies[0]
+            }
     return out
 
 

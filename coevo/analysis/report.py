@@ -298,6 +298,9 @@ def _comparison(root: Location, runs: pd.DataFrame, section: StudySection, out: 
     from coevo.sim.myoleg import load_model
 
     bodies = load(root, "finals")
+    if not runs.empty:  # where each body was searched, when the final step put it on other ground
+        searched = runs.drop_duplicates("run_id", keep="last").set_index("run_id")["terrain"]
+        bodies = bodies.assign(searched_on=bodies["run_id"].map(searched))
     section.tables["study final bodies"] = comparison.final_bodies(bodies)
     matrix = comparison.terrain_matrix(bodies)
     if matrix.shape[1] > 4:  # entrant, mean, seeds and two terrains or more: bodies met several grounds
