@@ -336,6 +336,14 @@ def test_a_final_step_on_a_mix_puts_every_body_on_every_ground(tiny_study, tmp_p
     assert row.entrant == "fixed-seed3" and row.seed == 3 and row.terrain == "walk:0.5+stair:0.5"
     assert load_table(root, "runs").iloc[0].terrain == "walk"  # the search ran on its own ground
     assert np.isfinite(row.return_walk) and np.isfinite(row.return_stair) and np.isnan(row.return_rough)
+    # The report names the search by where it searched and draws the body x terrain matrix.
+    from coevo.analysis.report import report
+
+    out = report([str(root)], tmp_path / "report", frames=0)
+    assert "study body x terrain" in out["figures"]
+    assert "fixed body (searched on walk)" in (tmp_path / "report" / "study_final_bodies.csv").read_text()
+    matrix = (tmp_path / "report" / "study_body_x_terrain.csv").read_text()
+    assert matrix.splitlines()[0] == "entrant,walk,stair,mean,seeds" and matrix.splitlines()[1].startswith("fixed,")
 
 
 @pytest.mark.parametrize(

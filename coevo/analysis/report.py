@@ -240,19 +240,24 @@ def study_section(root: Location, out: Path, missing: list[str]) -> StudySection
         return None
     runs_all = load(root, "runs")
     runs = runs_all[(runs_all["kind"] == "train") & (runs_all["folder"].str.len() > 0)]
-    name = str(runs["experiment"].iloc[0]) if len(runs) else root.name
+    name = str(runs_all["experiment"].iloc[0]) if len(runs_all) else root.name
+    section = StudySection(name, {}, {}, {})
+    compared = bool(root.files("finals/*.parquet"))
+    if compared:  # a comparison of searches stands on its finals, whatever kinds its runs are
+        _comparison(root, runs_all, section, out)
     try:
         training = load(root, "training")
     except InputError:
-        missing.append(f"study {name}: no training rows yet")
-        return StudySection(name, {}, {}, {})
+        if not compared:
+            missing.append(f"study {name}: no training rows yet")
+        return section
     training = training[training["run_id"].isin(set(runs["run_id"]))]
     finals = pd.DataFrame([{"run_id": rid, "method": g["method"].iloc[0], "terrain": g["terrain"].iloc[0],
                             "seed": int(g["seed"].iloc[0]), "final_return": _final_of(g)}
                            for rid, g in training.groupby("run_id")])  # fmt: skip
-    section = StudySection(name, {}, {}, {})
     if finals.empty:
-        missing.append(f"study {name}: no training rows yet")
+        if not compared:
+            missing.append(f"study {name}: no training rows yet")
         return section
     for group in dict.fromkeys(runs["group"]):
         mine = runs[runs["group"] == group]
@@ -281,8 +286,6 @@ def study_section(root: Location, out: Path, missing: list[str]) -> StudySection
         section.figures["study radars"] = figures.radar_grid(mean, out / "study-radars.png")
         section.captions["study radars"] = ("RQ2 and RQ3: each method's learned design (the design policy's mean, "
                                             "averaged over seeds), one radar per method and terrain.")  # fmt: skip
-    if root.files("finals/*.parquet"):
-        _comparison(root, runs_all, section, out)
     k = finals.assign(k=finals["method"].map(_k_of)).dropna(subset=["k"])
     k = k[k["terrain"] == "walk"] if "walk" in set(k["terrain"]) else k
     if k["k"].nunique() > 1:
@@ -305,6 +308,11 @@ def _comparison(root: Location, runs: pd.DataFrame, section: StudySection, out: 
     matrix = comparison.terrain_matrix(bodies)
     if matrix.shape[1] > 4:  # entrant, mean, seeds and two terrains or more: bodies met several grounds
         section.tables["study body x terrain"] = matrix
+        section.figures["study body x terrain"] = figures.terrain_matrix(matrix, out / "study-body-x-terrain.png")
+        section.captions["study body x terrain"] = (
+            "Each search's final body (mean over its seeds, their number in brackets) on each ground after the same "
+            "fine-tuning on the mix; shades per column, darkest the ground's best body."
+        )
     section.tables["study differences"] = comparison.differences(bodies)
     tables = {}
     for _, r in runs[runs["folder"].str.len() > 0].iterrows():

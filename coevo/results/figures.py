@@ -339,6 +339,32 @@ def k_curve(finals: pd.DataFrame, path: str | Path) -> Path:
     return _save(fig, path)
 
 
+def terrain_matrix(matrix: pd.DataFrame, path: str | Path) -> Path:
+    """Bodies × terrains as a heat map (:func:`coevo.analysis.comparison.terrain_matrix`), each cell its return.
+
+    Colours are per column (each ground's best body darkest), so a body's rank on every ground reads at a glance
+    although the grounds' returns differ in scale.
+    """
+    cols = [c for c in matrix.columns if c not in ("entrant", "seeds")]
+    if matrix.empty or not cols:
+        raise ValueError("terrain_matrix: no bodies or no terrains")
+    values = matrix[cols].to_numpy(float)
+    lo, hi = np.nanmin(values, axis=0), np.nanmax(values, axis=0)
+    shade = (values - lo) / np.where(hi > lo, hi - lo, 1.0)
+    fig, ax = plt.subplots(figsize=(1.2 * len(cols) + 2.5, 0.45 * len(matrix) + 1.2))
+    ax.imshow(shade, cmap="Blues", vmin=-0.15, vmax=1.15, aspect="auto")
+    for (i, j), v in np.ndenumerate(values):
+        ax.text(j, i, "" if v != v else f"{v:,.0f}", ha="center", va="center", fontsize=8,
+                color="white" if shade[i, j] > 0.6 else "black")  # fmt: skip
+    seeds = matrix["seeds"] if "seeds" in matrix else pd.Series([""] * len(matrix))
+    ax.set_yticks(range(len(matrix)), [f"{e} ({n})" if n != "" else str(e) for e, n in zip(matrix["entrant"], seeds,
+                                                                                       strict=True)])  # fmt: skip
+    ax.set_xticks(range(len(cols)), cols)
+    ax.axvline(len(cols) - 1.5, color="white", lw=3)  # the mean column apart
+    ax.set_title("Return of each body on each ground (seeds in brackets)", fontsize=9)
+    return _save(fig, path)
+
+
 def _save(fig: plt.Figure, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
