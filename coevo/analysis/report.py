@@ -248,9 +248,7 @@ def study_section(root: Location, out: Path, missing: list[str]) -> StudySection
     try:
         training = load(root, "training")
     except InputError:
-        if not compared:
-            missing.append(f"study {name}: no training rows yet")
-        return section
+        training = pd.DataFrame(columns=["run_id"])  # a study of sweeps, or none begun: no training rows
     training = training[training["run_id"].isin(set(runs["run_id"]))]
     finals = pd.DataFrame([{"run_id": rid, "method": g["method"].iloc[0], "terrain": g["terrain"].iloc[0],
                             "seed": int(g["seed"].iloc[0]), "final_return": _final_of(g)}

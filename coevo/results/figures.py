@@ -356,9 +356,7 @@ def terrain_matrix(matrix: pd.DataFrame, path: str | Path) -> Path:
     for (i, j), v in np.ndenumerate(values):
         ax.text(j, i, "" if v != v else f"{v:,.0f}", ha="center", va="center", fontsize=8,
                 color="white" if shade[i, j] > 0.6 else "black")  # fmt: skip
-    seeds = matrix["seeds"] if "seeds" in matrix else pd.Series([""] * len(matrix))
-    ax.set_yticks(range(len(matrix)), [f"{e} ({n})" if n != "" else str(e) for e, n in zip(matrix["entrant"], seeds,
-                                                                                       strict=True)])  # fmt: skip
+    ax.set_yticks(range(len(matrix)), [f"{e} ({n})" for e, n in zip(matrix["entrant"], matrix["seeds"], strict=True)])
     ax.set_xticks(range(len(cols)), cols)
     ax.axvline(len(cols) - 1.5, color="white", lw=3)  # the mean column apart
     ax.set_title("Return of each body on each ground (seeds in brackets)", fontsize=9)
