@@ -179,6 +179,27 @@ def test_two_nodes_a_killed_run_is_retried_and_every_iteration_is_once(tiny_stud
     assert (runs.env_steps == ITERATIONS * 32).all()
 
 
+def test_an_attempt_killed_before_its_first_checkpoint_starts_again(tiny_study, tmp_path):
+    """What a worker killed during its first iteration leaves: its config and the training table's folder (the
+    writer opens it before the first iteration), no checkpoint. The next attempt starts the run afresh instead of
+    refusing a folder that "already holds a run" (the two-node kill test's flake: its killer kills every run then
+    executing, and one may have been in its first iteration)."""
+    from coevo.config import to_dict, write_config
+    from coevo.results.store import TableWriter
+    from coevo.search.study import execute
+
+    run = load_study(tiny_study).runs[0]
+    folder = tmp_path / run.run_id
+    folder.mkdir()
+    write_config(run.cfg, folder / "config.yaml")
+    TableWriter(folder, "training")
+    assert not list(folder.glob("model_*.pt"))
+    figures = execute(run.kind, to_dict(run.cfg), str(folder))
+    assert figures["env_steps"] == ITERATIONS * 32
+    t = load_table(folder, "training")
+    assert sorted(t.iteration) == list(range(ITERATIONS))
+
+
 def test_a_killed_driver_resumes_and_skips_finished_runs(tiny_study, tmp_path):
     root = tmp_path / "root"
     args = [sys.executable, "-m", "coevo.cli", "study", str(tiny_study), "--local", "--out", str(root)]

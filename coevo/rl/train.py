@@ -488,7 +488,9 @@ def _train(
     if resume:
         saved = checkpoint.read(run_dir)
         checkpoint.check_compatible(saved["coevo"]["meta"], meta, saved["path"])
-    elif checkpoint.checkpoints(run_dir) or (run_dir / "training").exists():
+    elif checkpoint.checkpoints(run_dir) or any((run_dir / "training").glob("*.parquet")):
+        # Rows or checkpoints are a run; an empty table folder is what an attempt killed in its first iteration
+        # leaves once a study dropped its rows, and that run starts again.
         raise ConfigError(f"{where} already holds a run; continue it with --resume {where} or choose another --out")
     run_dir.mkdir(parents=True, exist_ok=True)
     write_config(stored_cfg, run_dir / "config.yaml")
