@@ -31,17 +31,18 @@ class NetworkConfig:
     actor_hidden: tuple[int, ...] = option((256, 256), "actor hidden layer sizes", ge=1)
     critic_hidden: tuple[int, ...] = option((256, 256), "critic hidden layer sizes", ge=1)
     activation: str = option("elu", "hidden activation", choices=("elu", "relu", "tanh", "selu", "lrelu"))
-    distribution: Literal["gaussian", "heteroscedastic", "beta", "correlated", "lattice"] = option(
+    distribution: Literal["gaussian", "heteroscedastic", "beta", "correlated", "lattice", "sigmoid"] = option(
         "gaussian",
         "action distribution: gaussian (state-independent std), heteroscedastic (state-dependent std), beta "
         "(samples inside [0, 1], never clipped), correlated (Gaussian noise correlated across muscles and in time "
-        "through random synergies), lattice (noise in the actor's latent, mapped to the muscles by its last layer)",
+        "through random synergies), lattice (noise in the actor's latent, mapped to the muscles by its last layer), "
+        "sigmoid (a Gaussian pre-activation through MyoSuite's legacy muscle sigmoid, never clipped)",
     )
     init_noise_std: float = option(0.5, "initial std of the excitation noise (every distribution but beta)", gt=0)
     noise_std_max: float | None = option(
         None,
-        "cap on the learned excitation noise std (gaussian, correlated; rsl-rl's std_range): the entropy bonus "
-        "otherwise grows it past 1 on excitations that live in [0, 1] (null: no cap)",
+        "cap on the learned excitation noise std (gaussian, correlated, sigmoid: of the pre-activation; rsl-rl's "
+        "std_range): the entropy bonus otherwise grows it past 1 on excitations that live in [0, 1] (null: no cap)",
         gt=0,
     )
     noise_time_correlation: float = option(
@@ -70,9 +71,9 @@ class NetworkConfig:
 
     def validate(self, prefix: str = "") -> None:
         """Cross-field checks."""
-        if self.noise_std_max is not None and self.distribution not in ("gaussian", "correlated"):
+        if self.noise_std_max is not None and self.distribution not in ("gaussian", "correlated", "sigmoid"):
             raise ConfigError(
-                f"config key '{prefix}.noise_std_max': a cap on the std of gaussian or correlated noise, "
+                f"config key '{prefix}.noise_std_max': a cap on the std of gaussian, correlated or sigmoid noise, "
                 f"not of {self.distribution}"
             )
         if self.beta_init_mean is not None and self.distribution != "beta":

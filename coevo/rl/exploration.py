@@ -29,6 +29,7 @@ CLASSES = {
     "beta": "rsl_rl.modules.BetaDistribution",
     "correlated": "coevo.rl.exploration:CorrelatedGaussianDistribution",
     "lattice": "coevo.rl.exploration:LatticeDistribution",
+    "sigmoid": "coevo.rl.exploration:SigmoidGaussianDistribution",
 }
 
 
@@ -43,7 +44,7 @@ def distribution_cfg(net: NetworkConfig) -> dict[str, Any]:
         cfg.update(init_std=net.init_noise_std, std_type="log")  # a log head cannot go negative
     else:
         cfg["init_std"] = net.init_noise_std
-        if net.noise_std_max is not None:  # gaussian or correlated (the config checks)
+        if net.noise_std_max is not None:  # gaussian, correlated or sigmoid (the config checks)
             cfg["std_range"] = (1e-6, net.noise_std_max)  # rsl-rl clamps the std into this range
     if net.distribution == "lattice":
         cfg.update(
@@ -91,6 +92,62 @@ class MuscleBetaDistribution(BetaDistribution):
             last = mlp[-2]
             last.bias[: self.output_dim] = raw(self.ALPHA0)
             last.bias[self.output_dim :] = raw(beta0)
+
+
+class _Squash(nn.Module):
+    """The excitation of a pre-activation: MyoSuite's legacy muscle mapping, as a module (for export)."""
+
+    def forward(self, u: torch.Tensor) -> torch.Tensor:
+        return SigmoidGaussianDistribution.squash(u)
+
+
+class SigmoidGaussianDistribution(GaussianDistribution):
+    """A Gaussian over a pre-activation u, mapped to excitations by MyoSuite's legacy muscle sigmoid.
+
+    ``a = 1 / (1 + exp(-GAIN (u - CENTRE)))`` with GAIN 5 and CENTRE 0.5 is what MyoSuite 1.x–2.x applied to every
+    muscle action (``normalize_act``; MyoSuite 3's walk clips instead), so the published end-to-end anchors on
+    ``myoLegWalk-v0`` learned through it. Here it is the policy's, not the env's: the actor emits excitations in
+    (0, 1), every sampled value is a distinct excitation (none is clipped away, so noise below 0 is not wasted), and
+    the env, its task and ``--in-myosuite`` see excitations as with any other distribution. The log-density is that
+    of the excitation: the Gaussian at u = CENTRE + logit(a) / GAIN minus log |da/du|, a term that does not depend
+    on the policy, so PPO's ratio is the Gaussian's. The entropy (the bonus) and the KL are the Gaussian's in u
+    (KL is invariant under the bijection). float32 resolves a only to about u ≤ 3.8 (a = 1 − 6e-8); beyond, u is
+    read as that bound, which is the same excitation.
+    """
+
+    GAIN = 5.0
+    CENTRE = 0.5
+
+    @classmethod
+    def squash(cls, u: torch.Tensor) -> torch.Tensor:
+        """Excitations of pre-activations."""
+        return torch.sigmoid(cls.GAIN * (u - cls.CENTRE))
+
+    @classmethod
+    def unsquash(cls, a: torch.Tensor) -> torch.Tensor:
+        """Pre-activations of excitations, the excitations held inside what the dtype resolves."""
+        info = torch.finfo(a.dtype)
+        a = a.clamp(info.tiny, 1.0 - info.eps)
+        return cls.CENTRE + (torch.log(a) - torch.log1p(-a)) / cls.GAIN
+
+    def sample(self) -> torch.Tensor:
+        """Excitations: a Gaussian draw of u, squashed."""
+        return self.squash(super().sample())
+
+    def deterministic_output(self, mlp_output: torch.Tensor) -> torch.Tensor:
+        """The excitation of the mean pre-activation."""
+        return self.squash(mlp_output)
+
+    def as_deterministic_output_module(self) -> nn.Module:
+        """The squash, for export."""
+        return _Squash()
+
+    def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+        """The log-density of excitations: the Gaussian's at their pre-activation, with the change of variables."""
+        u = self.unsquash(outputs)
+        a = self.squash(u)
+        log_jacobian = math.log(self.GAIN) + torch.log(a) + torch.log1p(-a)  # log da/du
+        return self._distribution.log_prob(u).sum(dim=-1) - log_jacobian.sum(dim=-1)
 
 
 def ar1_step(x: torch.Tensor | None, shape: tuple[int, ...], rho: float) -> torch.Tensor:
