@@ -16,7 +16,7 @@ from coevo.cli import main
 from coevo.experiment import load
 from coevo.rl import checkpoint
 from coevo.rl.evaluate import evaluate, load_controller
-from coevo.rl.exploration import CorrelatedGaussianDistribution, LatticeDistribution
+from coevo.rl.exploration import CorrelatedGaussianDistribution, LatticeDistribution, SigmoidGaussianDistribution
 from coevo.rl.train import train
 from coevo.sim.assist import AssistConfig
 from coevo.sim.mirror import augment, myoleg_mirror
@@ -189,6 +189,27 @@ def test_lattice_is_the_gaussian_its_log_probability_says_and_drifts_in_time():
     assert float((empirical - cov).abs().max()) < 0.1 * float(cov.diagonal().mean())
 
 
+def test_sigmoid_excitations_have_the_density_of_a_squashed_gaussian():
+    from torch.distributions import AffineTransform, Normal, SigmoidTransform, TransformedDistribution
+
+    torch.manual_seed(0)
+    dist = SigmoidGaussianDistribution(80, init_std=0.5)
+    mean = torch.randn(16, 80)
+    dist.update(mean)
+    a = dist.sample()
+    assert a.min() >= 0.0 and a.max() <= 1.0 and a.dtype == torch.float32
+    # MyoSuite's legacy mapping a = sigmoid(5 (u - 0.5)), u ~ N(mean, std): torch's own change of variables agrees.
+    g, c = SigmoidGaussianDistribution.GAIN, SigmoidGaussianDistribution.CENTRE
+    ref = TransformedDistribution(Normal(mean, dist.std), [AffineTransform(-g * c, g), SigmoidTransform()])
+    torch.testing.assert_close(dist.log_prob(a), ref.log_prob(a).sum(dim=-1), atol=1e-3, rtol=1e-5)
+    torch.testing.assert_close(dist.deterministic_output(mean), 1.0 / (1.0 + torch.exp(-5.0 * (mean - 0.5))))
+    inside = mean.clamp(-3.0, 3.0)  # float32 resolves excitations up to u ≈ 3.8 (a = 1 - 6e-8)
+    torch.testing.assert_close(SigmoidGaussianDistribution.unsquash(dist.deterministic_output(inside)), inside,
+                               atol=2e-3, rtol=1e-4)  # fmt: skip
+    # Excitations float32 rounds to 0 or 1 have a finite density (read at the bound), so PPO's ratio stays finite.
+    assert torch.isfinite(dist.log_prob(torch.cat([torch.zeros(8, 80), torch.ones(8, 80)]))).all()
+
+
 @pytest.mark.parametrize(
     "levers",
     [
@@ -199,9 +220,10 @@ def test_lattice_is_the_gaussian_its_log_probability_says_and_drifts_in_time():
         ["train.network.distribution=correlated", "train.network.noise_time_correlation=0.8",
          "train.network.noise_muscle_correlation=0.5"],
         ["train.network.distribution=lattice", "train.network.noise_latent_dim=16"],
+        ["train.network.distribution=sigmoid"],
         ["train.symmetry.augmentation=true", "train.symmetry.mirror_loss=0.5"],
     ],
-    ids=["gaussian", "heteroscedastic", "beta", "beta_low", "correlated", "lattice", "symmetry"],
+    ids=["gaussian", "heteroscedastic", "beta", "beta_low", "correlated", "lattice", "sigmoid", "symmetry"],
 )  # fmt: skip
 def test_each_lever_trains_checkpoints_and_resumes(levers, small_basis_file, tmp_path):
     cfg = load("default", [*TINY, f"design.basis={small_basis_file}", *levers])
@@ -221,24 +243,22 @@ def test_each_lever_trains_checkpoints_and_resumes(levers, small_basis_file, tmp
     assert result["episodes"] == 2
 
 
-def test_beta_samples_stay_in_range_and_reach_the_envs_unclipped(tmp_path):
-    cfg = load("fixed", [*TINY, "train.network.distribution=beta", "train.iterations=2"])
-    train(cfg, tmp_path / "beta")
-    rows = pd.read_parquet(tmp_path / "beta" / "training")
-    assert (rows["action_clipped"] == 0).all()
+def test_beta_and_sigmoid_samples_stay_in_range_and_reach_the_envs_unclipped(tmp_path):
     gauss = load("fixed", [*TINY, "train.network.distribution=gaussian", "train.iterations=1"])
     train(gauss, tmp_path / "gauss")
     # The Gaussian's initial noise (std 0.5 around means near 0): about half the excitations fall outside [0, 1].
     assert pd.read_parquet(tmp_path / "gauss" / "training")["action_clipped"].iloc[0] > 0.3
-
-    controller = load_controller(tmp_path / "beta")
     env = MyoLegVecEnv("walk", SimConfig(num_envs=8, threads=1))
-    obs = env.get_observations()
-    actor = controller.actor
-    actor.distribution.update(actor.mlp(actor.get_latent(obs)))
-    samples = actor.distribution.sample()
-    assert samples.min() >= 0.0 and samples.max() <= 1.0
-    np.testing.assert_array_equal(env._check_actions(samples), samples.numpy().astype(np.float64))
+    for name in ("beta", "sigmoid"):
+        cfg = load("fixed", [*TINY, f"train.network.distribution={name}", "train.iterations=2"])
+        train(cfg, tmp_path / name)
+        rows = pd.read_parquet(tmp_path / name / "training")
+        assert (rows["action_clipped"] == 0).all()
+        actor = load_controller(tmp_path / name).actor
+        actor.distribution.update(actor.mlp(actor.get_latent(env.get_observations())))
+        samples = actor.distribution.sample()
+        assert samples.min() >= 0.0 and samples.max() <= 1.0
+        np.testing.assert_array_equal(env._check_actions(samples), samples.numpy().astype(np.float64))
     env.close()
 
 
@@ -312,6 +332,8 @@ def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys
         ("train.network.distribution=beta train.network.noise_std_max=1", "train.network.noise_std_max"),
         ("train.network.distribution=lattice train.network.noise_muscle_correlation=1", "noise_muscle_corr"),
         ("train.network.beta_init_mean=0.2", "train.network.beta_init_mean"),
+        ("train.network.distribution=sigmoid train.network.beta_init_mean=0.2", "train.network.beta_init_mean"),
+        ("train.network.distribution=sigmoi", "train.network.distribution"),
         ("train.network.distribution=beta train.network.beta_init_mean=1", "train.network.beta_init_mean"),
         ("train.assist.until=0", "train.assist.until"),
         ("train.assist.strength=-1", "train.assist.strength"),
