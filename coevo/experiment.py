@@ -285,7 +285,8 @@ def terrain_obs(cfg: ExperimentConfig) -> bool:
 def eval_episodes(cfg: ExperimentConfig) -> int:
     """A sweep candidate's evaluation episodes: ``sweep.eval_episodes``, else as many as the terrain needs.
 
-    With a fixed ground and a fixed start (walk; hilly and stair unless ``task.random_terrain_scale``) a
+    With a fixed ground and a fixed start (walk; hilly and stair unless ``task.random_terrain_scale``; no
+    ``task.random_start``) a
     deterministic policy runs the same episode whatever the seed: one is exact. Rough draws its ground per reset:
     8 episodes bring the spread of the evaluation mean (105 for the shipped sde controller, over 12 seeds) well
     below the spread of a generation's candidates (~250 on walk); 4 episodes spread 228 (README, the inner loop).
@@ -295,7 +296,7 @@ def eval_episodes(cfg: ExperimentConfig) -> int:
     mix = parse_terrain(cfg.terrain)
     if len(mix) > 1:
         return 2 * len(mix)  # split evenly over the mix's terrains (coevo.sim.terrain.even_split)
-    return 8 if varies_per_reset(cfg.terrain, not cfg.task.random_terrain_scale) else 1
+    return 8 if cfg.task.random_start or varies_per_reset(cfg.terrain, not cfg.task.random_terrain_scale) else 1
 
 
 def method_name(cfg: ExperimentConfig) -> str:

@@ -117,9 +117,9 @@ def test_two_designs_two_forces():
         env.set_designs(np.ones((3, 80, 3)))
 
 
-def _parity(terrain, triads, seed=7, steps=60):
-    ref = gym.make(TERRAINS[terrain])
-    env = MyoLegVecEnv(terrain, SimConfig(num_envs=1, seed=seed), designs=triads)
+def _parity(terrain, triads, seed=7, steps=60, random_start=False):
+    ref = gym.make(TERRAINS[terrain], reset_type="random" if random_start else "init")
+    env = MyoLegVecEnv(terrain, SimConfig(num_envs=1, seed=seed), TaskConfig(random_start=random_start), designs=triads)
     if triads is not None:
         gain, bias = MuscleParams(ref.unwrapped.model).rows(triads)
         ref.unwrapped.model.actuator_gainprm[:] = gain
@@ -151,6 +151,19 @@ def test_parity_with_myosuite_modified_body(terrain):
     rng = np.random.default_rng(4)
     triads = rng.uniform([0.5, 0.5, 0.5], [1.5, 1.5, 2.0], size=(80, 3))
     assert _parity(terrain, triads) > 5
+
+
+@pytest.mark.parametrize("terrain", ["walk", "rough"])
+def test_parity_with_myosuite_random_start(terrain):
+    # MyoSuite's reset_type="random": keyframe 2 or 3 and jittered joints, drawn as MyoSuite draws them.
+    assert _parity(terrain, None, seed=3, random_start=True) > 5
+    starts = MyoLegVecEnv(terrain, SimConfig(num_envs=6, seed=0), TaskConfig(random_start=True))
+    qpos = np.stack([d.qpos.copy() for d in starts.batch.datas])
+    assert len({tuple(np.round(q, 12)) for q in qpos}) == 6  # every env starts elsewhere
+    keys = starts.batch.model(0).key_qpos
+    assert all(q[2] in (keys[2][2], keys[3][2]) for q in qpos)  # the root's height is a keyframe's, unjittered
+    with pytest.raises(InputError, match="task.random_start"):
+        MyoLegVecEnv("walk", SimConfig(num_envs=1), TaskConfig(reset_keyframe=3, random_start=True))
 
 
 def test_divergence_is_reset_counted_and_survived(tmp_path, monkeypatch, caplog):

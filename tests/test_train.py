@@ -1,5 +1,6 @@
 """coevo train / eval on tiny real budgets: real MyoLeg, real rsl-rl runner, real Parquet files."""
 
+import dataclasses
 import json
 import math
 
@@ -291,6 +292,19 @@ def test_eval_and_in_myosuite_agree(sde_run):
         assert [e["length"] for e in ours["per_episode"]] == [e["length"] for e in ref["per_episode"]]
         for a, b in zip(ours["per_episode"], ref["per_episode"], strict=True):
             assert a["return"] == pytest.approx(b["return"], rel=1e-6, abs=1e-6)
+
+
+def test_eval_and_in_myosuite_agree_from_random_starts(sde_run):
+    run, _ = sde_run
+    ctl = load_controller(run)
+    ctl.cfg = dataclasses.replace(ctl.cfg, task=dataclasses.replace(ctl.cfg.task, random_start=True))
+    triads = ctl.space.decode(ctl.default_z()).triads
+    ours = evaluate(ctl, triads, "walk", episodes=3, seed=5)
+    ref = evaluate_in_myosuite(ctl, triads, "walk", episodes=3, seed=5)
+    assert [e["length"] for e in ours["per_episode"]] == [e["length"] for e in ref["per_episode"]]
+    for a, b in zip(ours["per_episode"], ref["per_episode"], strict=True):
+        assert a["return"] == pytest.approx(b["return"], rel=1e-6, abs=1e-6)
+    assert len({round(e["return"], 6) for e in ours["per_episode"]}) == 3  # three starts, three episodes
 
 
 def test_eval_cli(sde_run, capsys):

@@ -272,7 +272,8 @@ def evaluate_in_myosuite(
     task = controller.cfg.task
     if terrain_obs(controller.cfg):
         raise InputError("--in-myosuite: this controller reads the terrain group, which MyoSuite's envs do not give")
-    if dataclasses.replace(task, max_episode_steps=TaskConfig().max_episode_steps, terrain_obs=None) != TaskConfig():
+    registered = {"max_episode_steps": TaskConfig().max_episode_steps, "terrain_obs": None, "random_start": False}
+    if dataclasses.replace(task, **registered) != TaskConfig():
         raise InputError(
             "--in-myosuite needs the task section at MyoSuite's registered values (the checkpoint's differ)"
         )
@@ -281,7 +282,7 @@ def evaluate_in_myosuite(
     mix = parse_terrain(terrain)
     kinds = even_split(mix, episodes) if len(mix) > 1 else [terrain] * episodes
     for i in range(episodes):
-        env = gym.make(TERRAINS[kinds[i]])
+        env = gym.make(TERRAINS[kinds[i]], reset_type="random" if task.random_start else "init")
         gain, bias = MuscleParams(env.unwrapped.model).rows(triads)
         env.unwrapped.model.actuator_gainprm[:] = gain
         env.unwrapped.model.actuator_biasprm[:] = bias

@@ -6,7 +6,8 @@ rsl-rl 5.5.1 ships three distributions that fit, chosen by ``class_name`` in the
 excitations inside their range instead of Gaussian samples clipped at 0 and 1. rsl-rl has nothing for noise
 correlated across muscles or in time, which the muscle-control literature finds decisive for over-actuated
 bodies (independent noise per muscle mostly cancels between antagonists; Lattice, DEP-RL), so
-:class:`CorrelatedGaussianDistribution` adds it as a ``Distribution`` subclass, not a fork.
+:class:`CorrelatedGaussianDistribution` and :class:`LatticeDistribution` add it as ``Distribution`` subclasses,
+not a fork; :class:`SigmoidGaussianDistribution` maps a Gaussian through MyoSuite's legacy muscle sigmoid.
 """
 
 from __future__ import annotations

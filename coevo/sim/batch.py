@@ -252,8 +252,13 @@ class SimBatch:
             if i in env_ids:
                 self._loaded[c] = -1  # reload on next use
 
-    def reset(self, env_ids: np.ndarray, keyframe: int) -> None:
-        """New terrain draw and the keyframe state, as MyoSuite's reset (then a forward pass and mj_step1)."""
+    def reset(self, env_ids: np.ndarray, keyframe: int, random_start: bool = False) -> None:
+        """New terrain draw and the keyframe state, as MyoSuite's reset (then a forward pass and mj_step1).
+
+        ``random_start`` is MyoSuite's ``reset_type="random"``, drawn from env i's generator after its terrain as
+        MyoSuite draws from its ``np_random``: keyframe ``keyframe`` or ``keyframe + 1`` (even odds), then every qpos
+        but the root's height and rotation plus N(0, 0.02); the velocities are the keyframe's.
+        """
         for i in env_ids:
             if self.mixed:
                 if self._pinned is not None:
@@ -266,7 +271,16 @@ class SimBatch:
                 self.hfields[i] = fixed if fixed is not None else heights(kind, self.rngs[i], *self._hfield_shape,
                                                                          self.fixed_terrain)  # fmt: skip
                 self._loaded[self._chunk_of[i]] = -1
-            mujoco.mj_resetDataKeyframe(self.model(i), self.datas[i], keyframe)
+            if random_start:
+                rng = self.rngs[i]
+                key = keyframe if rng.uniform() < 0.5 else keyframe + 1
+                mujoco.mj_resetDataKeyframe(self.model(i), self.datas[i], key)
+                qpos = self.datas[i].qpos
+                jitter = rng.normal(0.0, 0.02, size=qpos.shape)
+                jitter[2:7] = 0.0  # the root's height and rotation stay the keyframe's
+                qpos += jitter
+            else:
+                mujoco.mj_resetDataKeyframe(self.model(i), self.datas[i], keyframe)
         self.refresh(env_ids)  # the first physics step's first half, at the reset state
 
     def refresh(self, env_ids: np.ndarray) -> None:

@@ -57,6 +57,11 @@ class TaskConfig:
     target_x_vel: float = option(0.0, "target COM velocity along x (m/s)")
     target_y_vel: float = option(1.2, "target COM velocity forward (m/s, the body walks towards world -y)")
     reset_keyframe: int = option(2, "keyframe every episode starts from (2 = MyoSuite's 'init' reset)", ge=0)
+    random_start: bool = option(
+        False,
+        "MyoSuite's 'random' reset: each episode starts from keyframe reset_keyframe or the next (even odds), every "
+        "qpos but the root's height and rotation jittered by N(0, 0.02); false: MyoSuite's 'init' (one start)",
+    )
     random_terrain_scale: bool = option(
         False, "hilly/stair: draw the terrain scale per reset (MyoSuite 'fixed' = false)"
     )

@@ -80,9 +80,11 @@ class MyoLegVecEnv(VecEnv):
             self.sim_cfg.seed,
             self.task_cfg.random_terrain_scale,
         )
-        if self.task_cfg.reset_keyframe >= model.nkey:
+        if self.task_cfg.reset_keyframe + self.task_cfg.random_start >= model.nkey:
             raise InputError(
-                f"task.reset_keyframe {self.task_cfg.reset_keyframe}: the model has {model.nkey} keyframes"
+                f"task.reset_keyframe {self.task_cfg.reset_keyframe}"
+                f"{' with task.random_start (it and the next)' if self.task_cfg.random_start else ''}: "
+                f"the model has {model.nkey} keyframes"
             )
         self.task = WalkTask(model, self.task_cfg, self.batch.terrain)
         self.terrain = self.batch.terrain  # canonical: a terrain's name, or a mix as walk:0.5+stair:0.5
@@ -190,12 +192,12 @@ class MyoLegVecEnv(VecEnv):
     def _reset_envs(self, ids: np.ndarray) -> None:
         if self.design_source is None:
             self.batch.set_designs(self._next_designs[ids], ids)
-            self.batch.reset(ids, self.task_cfg.reset_keyframe)
+            self.batch.reset(ids, self.task_cfg.reset_keyframe, self.task_cfg.random_start)
         else:
             # s0 is the reset state seen with the unmodified body; the chosen body is then loaded at that same state
             # (a forward pass, no new terrain draw), exactly as if it had been set before the reset.
             self.batch.set_designs(np.ones((len(ids), self.num_actions, 3)), ids)
-            self.batch.reset(ids, self.task_cfg.reset_keyframe)
+            self.batch.reset(ids, self.task_cfg.reset_keyframe, self.task_cfg.random_start)
             s0 = self.start_state(self.batch.gather(ids), ids)
             self.set_designs(self.design_source.next_designs(ids, s0), ids)  # checks shape and box
             self.batch.set_designs(self._next_designs[ids], ids)
