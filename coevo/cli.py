@@ -406,6 +406,8 @@ def cmd_eval(args: argparse.Namespace) -> None:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
     terrain = terrain_spec(args.terrain) if args.terrain else None
     ctl = load_controller(args.checkpoint)
+    if args.random_start:
+        ctl = ctl.with_random_start()
     terrain = terrain or ctl.cfg.terrain
     triads, source, z = _body(args, ctl)
     if triads is None and args.in_myosuite:
@@ -635,6 +637,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=8, help="episodes, env i seeded seed + i")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.add_argument("--in-myosuite", action="store_true", help="run the episodes in MyoSuite's own gym env instead")
+    p.add_argument("--random-start", action="store_true",
+                   help="start the episodes from MyoSuite's 'random' reset (task.random_start) instead of its one "
+                        "'init' state")  # fmt: skip
     _common(p, config=False)
 
     p = add("ship", cmd_ship, "copy a training run's newest checkpoint into the package as a shipped controller")

@@ -1,6 +1,5 @@
 """coevo train / eval on tiny real budgets: real MyoLeg, real rsl-rl runner, real Parquet files."""
 
-import dataclasses
 import json
 import math
 
@@ -297,7 +296,7 @@ def test_eval_and_in_myosuite_agree(sde_run):
 def test_eval_and_in_myosuite_agree_from_random_starts(sde_run):
     run, _ = sde_run
     ctl = load_controller(run)
-    ctl.cfg = dataclasses.replace(ctl.cfg, task=dataclasses.replace(ctl.cfg.task, random_start=True))
+    ctl = ctl.with_random_start()
     triads = ctl.space.decode(ctl.default_z()).triads
     ours = evaluate(ctl, triads, "walk", episodes=3, seed=5)
     ref = evaluate_in_myosuite(ctl, triads, "walk", episodes=3, seed=5)
@@ -315,6 +314,12 @@ def test_eval_cli(sde_run, capsys):
     assert math.isfinite(out["return_mean"]) and out["iteration"] == 2
     assert main(["eval", str(run), "--episodes", "1", "--json", "--z", ",".join(["0"] * 15)]) == 0
     assert json.loads(capsys.readouterr().out)["design"] == "--z"
+    # --random-start: MyoSuite's 'random' reset, recorded as such in the evaluations table.
+    assert main(["eval", str(run), "--episodes", "3", "--json", "--random-start"]) == 0
+    episodes = json.loads(capsys.readouterr().out)["per_episode"]
+    assert len({round(e["return"], 6) for e in episodes}) == 3
+    table = pd.read_parquet(run / "evaluations")
+    assert set(table["start"]) == {"init", "random"} and (table["start"] == "random").sum() == 3
 
 
 def test_train_cli_progress_and_json(small_basis_file, tmp_path, capsys):

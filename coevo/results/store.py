@@ -111,12 +111,13 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "evaluations": (
-        2,
+        3,
         _table(
             ("checkpoint", _S),
             ("iteration", _I),
             ("design", _S),
             ("simulator", _S),
+            ("start", _S),
             ("episode", _I),
             ("episode_seed", _I),
             ("terrain_kind", _S),
@@ -198,6 +199,7 @@ ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {
     ("training", 5): [("assist", _F)],
     ("candidates", 3): _PER_TERRAIN,
     ("evaluations", 2): [("terrain_kind", _S)],
+    ("evaluations", 3): [("start", _S)],
     ("finals", 2): _PER_TERRAIN,
     ("runs", 2): [("final_body_return", _F)],
 }

@@ -51,6 +51,11 @@ class Controller:
         """Deterministic excitations (the Gaussian's mean) for observations ``obs``."""
         return self.actor(obs)
 
+    def with_random_start(self) -> Controller:
+        """The same controller, evaluated from MyoSuite's 'random' reset (``task.random_start``)."""
+        task = dataclasses.replace(self.cfg.task, random_start=True)
+        return dataclasses.replace(self, cfg=dataclasses.replace(self.cfg, task=task))
+
     def default_z(self) -> np.ndarray:
         """The design policy's mean latent (zeros, the unmodified body, for a 0-D space)."""
         if self.design_policy is None:
@@ -326,6 +331,7 @@ def record_evaluation(
         "experiment": cfg.train.experiment or method_name(cfg), "run_id": run.name, "method": method_name(cfg),
         "terrain": result["terrain"], "seed": cfg.train.seed, "checkpoint": Path(controller.path).name,
         "iteration": controller.iteration, "design": result["design"], "simulator": result["simulator"],
+        "start": "random" if cfg.task.random_start else "init",
         "z": [] if z is None else np.asarray(z, float).tolist(), "code_version": code_version(),
         "config_hash": config_hash(cfg),
     }  # fmt: skip
