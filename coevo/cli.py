@@ -412,11 +412,16 @@ def cmd_eval(args: argparse.Namespace) -> None:
     triads, source, z = _body(args, ctl)
     if triads is None and args.in_myosuite:
         raise ConfigError("--in-myosuite needs one body: give --design FILE or --z, not --design policy")
+    if args.sampled and args.in_myosuite:
+        raise ConfigError("--sampled runs in coevo's env only: drop --in-myosuite")
     run = evaluate_in_myosuite if args.in_myosuite else evaluate
     kwargs = {} if args.in_myosuite else {"threads": ctl.cfg.sim.threads}
+    if args.sampled:
+        kwargs["noise_seed"] = args.seed
     result = run(ctl, triads, terrain, args.episodes, args.seed, **kwargs)
     result.update(checkpoint=ctl.path, iteration=ctl.iteration, terrain=terrain, design=source,
-                  simulator="myosuite" if args.in_myosuite else "coevo")  # fmt: skip
+                  simulator="myosuite" if args.in_myosuite else "coevo",
+                  policy="sampled" if args.sampled else "mean")  # fmt: skip
     result["recorded"] = str(record_evaluation(ctl, result, triads, z))
     gait = result["gait"] or {}
     lines = [
@@ -640,6 +645,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--random-start", action="store_true",
                    help="start the episodes from MyoSuite's 'random' reset (task.random_start) instead of its one "
                         "'init' state")  # fmt: skip
+    p.add_argument("--sampled", action="store_true",
+                   help="act as PPO's rollouts do, with the policy's exploration noise (seeded by --seed), instead "
+                        "of its mean")  # fmt: skip
     _common(p, config=False)
 
     p = add("ship", cmd_ship, "copy a training run's newest checkpoint into the package as a shipped controller")

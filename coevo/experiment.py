@@ -229,9 +229,14 @@ class SweepConfig:
     )
     eval_episodes: int | None = option(
         None,
-        "deterministic evaluation episodes per candidate, seeds fixed per generation (null: 1 where every episode is "
-        "the same — a fixed ground and start: walk, hilly, stair — else 8)",
+        "evaluation episodes per candidate, seeds fixed per generation (null: 1 where every episode is the same — "
+        "the policy's mean on a fixed ground and start: walk, hilly, stair — else 8)",
         ge=1,
+    )
+    eval_policy: Literal["mean", "sampled"] = option(
+        "mean",
+        "what a candidate's evaluation runs: the policy's mean (deterministic), or the policy as PPO trains it, its "
+        "exploration noise sampled from the generation's seed",
     )
     update: Literal["frozen", "best", "mean", "weighted", "checked"] = option(
         "checked",
@@ -286,8 +291,8 @@ def eval_episodes(cfg: ExperimentConfig) -> int:
     """A sweep candidate's evaluation episodes: ``sweep.eval_episodes``, else as many as the terrain needs.
 
     With a fixed ground and a fixed start (walk; hilly and stair unless ``task.random_terrain_scale``; no
-    ``task.random_start``) a
-    deterministic policy runs the same episode whatever the seed: one is exact. Rough draws its ground per reset:
+    ``task.random_start``) the policy's mean runs the same episode whatever the seed: one is exact. Rough draws
+    its ground per reset:
     8 episodes bring the spread of the evaluation mean (105 for the shipped sde controller, over 12 seeds) well
     below the spread of a generation's candidates (~250 on walk); 4 episodes spread 228 (README, the inner loop).
     """
@@ -296,7 +301,8 @@ def eval_episodes(cfg: ExperimentConfig) -> int:
     mix = parse_terrain(cfg.terrain)
     if len(mix) > 1:
         return 2 * len(mix)  # split evenly over the mix's terrains (coevo.sim.terrain.even_split)
-    return 8 if cfg.task.random_start or varies_per_reset(cfg.terrain, not cfg.task.random_terrain_scale) else 1
+    varies = cfg.task.random_start or cfg.sweep.eval_policy == "sampled"
+    return 8 if varies or varies_per_reset(cfg.terrain, not cfg.task.random_terrain_scale) else 1
 
 
 def method_name(cfg: ExperimentConfig) -> str:

@@ -266,7 +266,8 @@ def test_a_worker_that_cannot_start_stops_the_sweep_with_its_error(small_basis_f
 
 
 LEVERS = ["sweep.finetune_optimizer=carried", "sweep.finetune_warmup=1", "sweep.finetune_critic_iterations=1",
-          "sweep.finetune_std=frozen", "sweep.update=checked", "sweep.check_bodies=2"]  # fmt: skip
+          "sweep.finetune_std=frozen", "sweep.update=checked", "sweep.check_bodies=2",
+          "sweep.eval_policy=sampled", "task.random_start=true"]  # fmt: skip
 
 
 def test_fine_tuning_levers_train_are_recorded_and_resume_to_the_same_rows(small_basis_file, tmp_path):
@@ -313,6 +314,7 @@ def test_fine_tuning_levers_train_are_recorded_and_resume_to_the_same_rows(small
         ("sweep.update=trust", "sweep.update"),
         ("sweep.check_bodies=0", "check_bodies"),
         ("sweep.finetune_warmup=-1", "finetune_warmup"),
+        ("sweep.eval_policy=noisy", "eval_policy"),
     ],  # fmt: skip
 )
 def test_a_bad_fine_tuning_lever_is_a_one_line_error(setting, message):
@@ -332,6 +334,8 @@ def test_a_candidate_is_evaluated_once_where_every_episode_is_the_same():
     assert eval_episodes(load("default", ["terrain=rough"])) == 8
     assert eval_episodes(load("default", ["terrain=stair", "task.random_terrain_scale=true"])) == 8
     assert eval_episodes(load("default", ["terrain=rough", "sweep.eval_episodes=3"])) == 3
+    assert eval_episodes(load("default", ["terrain=walk", "task.random_start=true"])) == 8
+    assert eval_episodes(load("default", ["terrain=walk", "sweep.eval_policy=sampled"])) == 8
     # Why one is exact on walk and stair: a deterministic policy runs the same episode whatever the seed.
     ctl = load_controller("sde")
     triads = ctl.space.decode(ctl.default_z()).triads

@@ -111,13 +111,14 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "evaluations": (
-        3,
+        4,
         _table(
             ("checkpoint", _S),
             ("iteration", _I),
             ("design", _S),
             ("simulator", _S),
             ("start", _S),
+            ("policy", _S),
             ("episode", _I),
             ("episode_seed", _I),
             ("terrain_kind", _S),
@@ -200,6 +201,7 @@ ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {
     ("candidates", 3): _PER_TERRAIN,
     ("evaluations", 2): [("terrain_kind", _S)],
     ("evaluations", 3): [("start", _S)],
+    ("evaluations", 4): [("policy", _S)],
     ("finals", 2): _PER_TERRAIN,
     ("runs", 2): [("final_body_return", _F)],
 }

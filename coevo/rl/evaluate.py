@@ -47,9 +47,9 @@ class Controller:
     iteration: int
 
     @torch.inference_mode()
-    def act(self, obs: TensorDict) -> torch.Tensor:
-        """Deterministic excitations (the Gaussian's mean) for observations ``obs``."""
-        return self.actor(obs)
+    def act(self, obs: TensorDict, sampled: bool = False) -> torch.Tensor:
+        """Excitations for observations ``obs``: the policy's mean, or (``sampled``) a draw with its noise."""
+        return self.actor(obs, stochastic_output=sampled)
 
     def with_random_start(self) -> Controller:
         """The same controller, evaluated from MyoSuite's 'random' reset (``task.random_start``)."""
@@ -194,8 +194,12 @@ def evaluate(
     task: TaskConfig | None = None,
     threads: int = 1,
     env: MyoLegVecEnv | None = None,
+    noise_seed: int | None = None,
 ) -> dict[str, Any]:
-    """E deterministic episodes of ``controller`` on the body ``triads``: return, length, falls and gait metrics.
+    """E episodes of ``controller`` on the body ``triads``: return, length, falls and gait metrics.
+
+    The controller acts with its mean (deterministic), or with ``noise_seed`` as PPO's rollouts act: its
+    exploration noise sampled, from torch's generator seeded ``noise_seed`` (the global generator is left as it was).
 
     Per episode and as means over them (``gait``: :func:`coevo.sim.gait.gait_metrics`), and per terrain
     (``per_terrain``). ``triads`` None: each episode's body is the design policy's mean at its start state
@@ -233,28 +237,33 @@ def evaluate(
     traces = [GaitTrace(dt=task.frame_skip * probe.timestep) for _ in range(episodes)]
     for i, trace in enumerate(traces):
         probe.sample(env.batch.datas[i], trace)
+    sampled = noise_seed is not None
     try:
-        for _ in range(task.max_episode_steps):
-            obs, _, dones, extras = env.step(controller.act(obs))
-            diverged += int(extras["diverged"].sum())
-            log = extras["log"]
-            done = dones.numpy()
-            for i in np.flatnonzero(~done):  # a finished env was reset inside step: its state is the next episode's
-                if i not in finished:
-                    probe.sample(env.batch.datas[i], traces[i])
-            for j, i in enumerate(np.flatnonzero(done)):
-                if i not in finished:
-                    finished[int(i)] = {
-                        "seed": seed + int(i),
-                        "terrain": KINDS[int(log["Episode/terrain"][j])],
-                        "return": float(log["Episode/return"][j]),
-                        "length": float(log["Episode/length"][j]),
-                        "fell": float(log["Episode/fell"][j]),
-                        "gait": gait_metrics(traces[i]),
-                        **({"z": source.chosen[int(i)].tolist()} if source is not None else {}),
-                    }
-            if len(finished) == episodes:
-                break
+        with torch.random.fork_rng(devices=[], enabled=sampled):
+            if sampled:
+                torch.manual_seed(noise_seed)
+            for _ in range(task.max_episode_steps):
+                obs, _, dones, extras = env.step(controller.act(obs, sampled))
+                diverged += int(extras["diverged"].sum())
+                log = extras["log"]
+                done = dones.numpy()
+                # A finished env was reset inside step: its state is the next episode's.
+                for i in np.flatnonzero(~done):
+                    if i not in finished:
+                        probe.sample(env.batch.datas[i], traces[i])
+                for j, i in enumerate(np.flatnonzero(done)):
+                    if i not in finished:
+                        finished[int(i)] = {
+                            "seed": seed + int(i),
+                            "terrain": KINDS[int(log["Episode/terrain"][j])],
+                            "return": float(log["Episode/return"][j]),
+                            "length": float(log["Episode/length"][j]),
+                            "fell": float(log["Episode/fell"][j]),
+                            "gait": gait_metrics(traces[i]),
+                            **({"z": source.chosen[int(i)].tolist()} if source is not None else {}),
+                        }
+                if len(finished) == episodes:
+                    break
     finally:
         if own:
             env.close()
@@ -331,7 +340,7 @@ def record_evaluation(
         "experiment": cfg.train.experiment or method_name(cfg), "run_id": run.name, "method": method_name(cfg),
         "terrain": result["terrain"], "seed": cfg.train.seed, "checkpoint": Path(controller.path).name,
         "iteration": controller.iteration, "design": result["design"], "simulator": result["simulator"],
-        "start": "random" if cfg.task.random_start else "init",
+        "start": "random" if cfg.task.random_start else "init", "policy": result.get("policy", "mean"),
         "z": [] if z is None else np.asarray(z, float).tolist(), "code_version": code_version(),
         "config_hash": config_hash(cfg),
     }  # fmt: skip
