@@ -284,6 +284,27 @@ def test_ctrl_c_leaves_finished_runs_complete_and_the_rest_pending(tiny_study, t
     _every_iteration_once(root, runs.run_id[runs.status == "ok"])
 
 
+def test_a_ctrl_c_between_a_runs_outcome_and_its_row_still_records_the_run(tiny_study, tmp_path, monkeypatch):
+    # The race the subprocess test above can meet: Ctrl-C lands while the first finished run's "ok" row is written.
+    import coevo.search.study as study_module
+
+    real, hit = study_module.write_part, []
+
+    def interrupted_once(root, table, name, rows):
+        if rows[0]["status"] == "ok" and not hit:
+            hit.append(name)
+            raise KeyboardInterrupt
+        return real(root, table, name, rows)
+
+    monkeypatch.setattr(study_module, "write_part", interrupted_once)
+    root = tmp_path / "root"
+    result = run_study(load_study(tiny_study), root)
+    assert result["interrupted"] and hit
+    runs = load_table(root, "runs").set_index("run_id")
+    assert runs.status[hit[0]] == "ok" and np.isfinite(runs.final_return[hit[0]])  # written from its outcome
+    assert set(runs.status) <= {"ok", "pending"}
+
+
 def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny_study, small_basis_file, tmp_path):
     from coevo.analysis.report import report
     from coevo.experiment import load

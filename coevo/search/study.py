@@ -478,7 +478,7 @@ def run_study(
     import ray
 
     from coevo.search import cluster
-    from coevo.search.dispatch import Event, dispatch
+    from coevo.search.dispatch import Event, Outcome, dispatch
 
     root = Location.of(root if is_uri(root) else str(Location.of(root).path))  # tasks need an absolute folder
     if resume:
@@ -501,6 +501,11 @@ def run_study(
     session_start = time.perf_counter()
     total_budget = sum(r.budget for r in todo)
 
+    def outcome_row(run: StudyRun, o: Outcome) -> dict[str, Any]:
+        if o.ok:
+            return _row(study, run, root, "ok", attempts=o.attempts, **o.result)
+        return _row(study, run, root, "failed", attempts=o.attempts, wall_s=o.wall_s, error=o.error)
+
     def say(event: Event) -> None:
         run = by_id[event.key]
         note = ""
@@ -517,13 +522,11 @@ def run_study(
             if o.ok:
                 state["done"] += 1
                 state["steps"] += o.result["env_steps"]
-                row = _row(study, run, root, "ok", attempts=o.attempts, **o.result)
                 note = f"{run.run_id} done: return {o.result['final_return']:.1f}, {o.result['wall_s']:.0f} s"
             else:
                 state["failed"] += 1
-                row = _row(study, run, root, "failed", attempts=o.attempts, wall_s=o.wall_s, error=o.error)
                 note = f"{run.run_id} FAILED after {o.attempts} attempts: {o.error}"
-            write_part(root, "runs", run.run_id, [row])
+            write_part(root, "runs", run.run_id, [outcome_row(run, o)])
         if stream is not None:
             left = len(study.runs) - state["done"] - state["failed"] - state["running"]
             elapsed = time.perf_counter() - session_start
@@ -554,8 +557,11 @@ def run_study(
                            cost=lambda k: by_id[k].cost, on_event=say, on_interrupt="abandon")  # fmt: skip
             interrupted = got.interrupted
             if interrupted:
-                for run_id in [r.run_id for r in todo if r.run_id not in got.outcomes]:
-                    write_part(root, "runs", run_id, [_row(study, by_id[run_id], root, "pending")])
+                # Every run's row again: a Ctrl-C can land between a run's outcome and the write of its row.
+                for run in todo:
+                    o = got.outcomes.get(run.run_id)
+                    write_part(root, "runs", run.run_id, [_row(study, run, root, "pending") if o is None
+                                                          else outcome_row(run, o)])  # fmt: skip
     finally:
         if joined:
             cluster.stop()
