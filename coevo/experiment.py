@@ -292,9 +292,9 @@ def eval_episodes(cfg: ExperimentConfig) -> int:
 
     With a fixed ground and a fixed start (walk; hilly and stair unless ``task.random_terrain_scale``; no
     ``task.random_start``) the policy's mean runs the same episode whatever the seed: one is exact. Rough draws
-    its ground per reset:
-    8 episodes bring the spread of the evaluation mean (105 for the shipped sde controller, over 12 seeds) well
-    below the spread of a generation's candidates (~250 on walk); 4 episodes spread 228 (README, the inner loop).
+    its ground per reset: 8 episodes bring the spread of the evaluation mean (105 for the shipped sde controller,
+    over 12 seeds) well below the spread of a generation's candidates (~250 on walk); 4 episodes spread 228
+    (README, the inner loop). Random starts and a sampled policy vary per episode too: 8.
     """
     if cfg.sweep.eval_episodes is not None:
         return cfg.sweep.eval_episodes

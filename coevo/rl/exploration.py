@@ -124,11 +124,16 @@ class SigmoidGaussianDistribution(GaussianDistribution):
         """Excitations of pre-activations."""
         return torch.sigmoid(cls.GAIN * (u - cls.CENTRE))
 
+    @staticmethod
+    def _resolved(a: torch.Tensor) -> torch.Tensor:
+        """Excitations held inside what their dtype resolves, so that their logit is finite."""
+        info = torch.finfo(a.dtype)
+        return a.clamp(info.tiny, 1.0 - info.eps)
+
     @classmethod
     def unsquash(cls, a: torch.Tensor) -> torch.Tensor:
         """Pre-activations of excitations, the excitations held inside what the dtype resolves."""
-        info = torch.finfo(a.dtype)
-        a = a.clamp(info.tiny, 1.0 - info.eps)
+        a = cls._resolved(a)
         return cls.CENTRE + (torch.log(a) - torch.log1p(-a)) / cls.GAIN
 
     def sample(self) -> torch.Tensor:
@@ -145,8 +150,8 @@ class SigmoidGaussianDistribution(GaussianDistribution):
 
     def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
         """The log-density of excitations: the Gaussian's at their pre-activation, with the change of variables."""
-        u = self.unsquash(outputs)
-        a = self.squash(u)
+        a = self._resolved(outputs)
+        u = self.unsquash(a)
         log_jacobian = math.log(self.GAIN) + torch.log(a) + torch.log1p(-a)  # log da/du
         return self._distribution.log_prob(u).sum(dim=-1) - log_jacobian.sum(dim=-1)
 
