@@ -19,7 +19,7 @@ import numpy as np
 from coevo import __version__
 from coevo.config import ConfigError, to_dict, write_config
 from coevo.errors import InputError
-from coevo.experiment import ExperimentConfig, load
+from coevo.experiment import POLICIES, ExperimentConfig, load
 
 
 def _config(args: argparse.Namespace) -> ExperimentConfig:
@@ -387,8 +387,8 @@ def cmd_render(args: argparse.Namespace) -> None:
         raise ConfigError("--design policy picks a body per episode: coevo eval takes it, render needs one body")
     terrain = terrain or ctl.cfg.terrain
     out = args.out or str(Path(ctl.path).parent / f"render-{terrain}-seed{args.seed}.mp4")
-    result = render(ctl, triads, terrain, out, args.seconds, args.fps, args.width, args.height, args.seed)
-    result.update(checkpoint=ctl.path, design=source, terrain=terrain)
+    result = render(ctl, triads, terrain, out, args.seconds, args.fps, args.width, args.height, args.seed, args.policy)
+    result.update(checkpoint=ctl.path, design=source, terrain=terrain, policy=args.policy)
     gait = "  ".join(f"{k} {v:.3g}" for k, v in result["gait"].items())
     text = (
         f"{result['video']}: {result['frames']} frames of {result['width']}x{result['height']} at "
@@ -412,16 +412,13 @@ def cmd_eval(args: argparse.Namespace) -> None:
     triads, source, z = _body(args, ctl)
     if triads is None and args.in_myosuite:
         raise ConfigError("--in-myosuite needs one body: give --design FILE or --z, not --design policy")
-    if args.sampled and args.in_myosuite:
-        raise ConfigError("--sampled runs in coevo's env only: drop --in-myosuite")
+    if args.policy == "sampled" and args.in_myosuite:
+        raise ConfigError("--policy sampled runs in coevo's env only: drop --in-myosuite")
     run = evaluate_in_myosuite if args.in_myosuite else evaluate
     kwargs = {} if args.in_myosuite else {"threads": ctl.cfg.sim.threads}
-    if args.sampled:
-        kwargs["noise_seed"] = args.seed
-    result = run(ctl, triads, terrain, args.episodes, args.seed, **kwargs)
+    result = run(ctl, triads, terrain, args.episodes, args.seed, policy=args.policy, **kwargs)
     result.update(checkpoint=ctl.path, iteration=ctl.iteration, terrain=terrain, design=source,
-                  simulator="myosuite" if args.in_myosuite else "coevo",
-                  policy="sampled" if args.sampled else "mean")  # fmt: skip
+                  simulator="myosuite" if args.in_myosuite else "coevo", policy=args.policy)  # fmt: skip
     result["recorded"] = str(record_evaluation(ctl, result, triads, z))
     gait = result["gait"] or {}
     lines = [
@@ -633,6 +630,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=25.0, help="frames per second of the video")
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
+    p.add_argument(
+        "--policy",
+        choices=("mean", "expected"),
+        default="mean",
+        help="how the controller acts: its mean, or the excitation its noise applies on average",
+    )
     p.add_argument("--seed", type=int, default=0, help="the env's seed (its terrain)")
     p.add_argument("--out", help="video file, .mp4 or .gif (default: <run>/render-<terrain>-seed<seed>.mp4)")
     _common(p, config=False)
@@ -645,9 +648,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--random-start", action="store_true",
                    help="start the episodes from MyoSuite's 'random' reset (task.random_start) instead of its one "
                         "'init' state")  # fmt: skip
-    p.add_argument("--sampled", action="store_true",
-                   help="act as PPO's rollouts do, with the policy's exploration noise (seeded by --seed), instead "
-                        "of its mean")  # fmt: skip
+    p.add_argument("--policy", choices=POLICIES, default="mean",
+                   help="how the controller acts: its mean; sampled, as PPO's rollouts do, with its exploration "
+                        "noise (seeded by --seed); expected, the excitation that noise applies on average")  # fmt: skip
     _common(p, config=False)
 
     p = add("ship", cmd_ship, "copy a training run's newest checkpoint into the package as a shipped controller")

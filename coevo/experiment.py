@@ -6,7 +6,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, get_args
 
 from coevo.config import ConfigError, flatten, from_dict, load_config, option, section, to_dict
 from coevo.errors import InputError
@@ -190,6 +190,13 @@ class TrainConfig:
         return max(1, -(-self.env_steps // per))
 
 
+#: How an evaluation's controller acts: its mean (the MLP's output, which the env clips), a draw with its noise as
+#: PPO's rollouts act, or the excitation the noisy policy applies on average (deterministic;
+#: :func:`coevo.rl.exploration.expected_excitation`).
+EvalPolicy = Literal["mean", "sampled", "expected"]
+POLICIES: tuple[str, ...] = get_args(EvalPolicy)
+
+
 @dataclass(frozen=True)
 class SweepConfig:
     """``coevo sweep``: CMA-ES over the design space's latent, candidates fine-tuning a shared controller."""
@@ -233,10 +240,11 @@ class SweepConfig:
         "the policy's mean on a fixed ground and start: walk, hilly, stair — else 8)",
         ge=1,
     )
-    eval_policy: Literal["mean", "sampled"] = option(
+    eval_policy: EvalPolicy = option(
         "mean",
-        "what a candidate's evaluation runs: the policy's mean (deterministic), or the policy as PPO trains it, its "
-        "exploration noise sampled from the generation's seed",
+        "what a candidate's evaluation runs: the policy's mean (deterministic); the policy as PPO trains it, its "
+        "exploration noise sampled from the generation's seed; or expected, the excitation the noisy policy applies "
+        "on average (deterministic)",
     )
     update: Literal["frozen", "best", "mean", "weighted", "checked"] = option(
         "checked",

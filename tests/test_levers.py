@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from rsl_rl.modules import BetaDistribution, GaussianDistribution, HeteroscedasticGaussianDistribution
 from tensordict import TensorDict
 from test_train import TINY as TRAIN_TINY
 
@@ -16,7 +17,13 @@ from coevo.cli import main
 from coevo.experiment import load
 from coevo.rl import checkpoint
 from coevo.rl.evaluate import evaluate, load_controller
-from coevo.rl.exploration import CorrelatedGaussianDistribution, LatticeDistribution, SigmoidGaussianDistribution
+from coevo.rl.exploration import (
+    CorrelatedGaussianDistribution,
+    LatticeDistribution,
+    SigmoidGaussianDistribution,
+    clipped_gaussian_mean,
+    expected_excitation,
+)
 from coevo.rl.train import train
 from coevo.sim.assist import AssistConfig
 from coevo.sim.mirror import augment, myoleg_mirror
@@ -208,6 +215,41 @@ def test_sigmoid_excitations_have_the_density_of_a_squashed_gaussian():
                                atol=2e-3, rtol=1e-4)  # fmt: skip
     # Excitations float32 rounds to 0 or 1 have a finite density (read at the bound), so PPO's ratio stays finite.
     assert torch.isfinite(dist.log_prob(torch.cat([torch.zeros(8, 80), torch.ones(8, 80)]))).all()
+
+
+@pytest.mark.parametrize(
+    "dist",
+    [
+        GaussianDistribution(80, init_std=1.4),
+        HeteroscedasticGaussianDistribution(80, init_std=0.8, std_type="log"),
+        SigmoidGaussianDistribution(80, init_std=0.6),
+        LatticeDistribution(80, init_std=0.9, latent_dim=32, latent_share=0.5),
+        BetaDistribution(80, action_range=(0.0, 1.0)),
+    ],
+    ids=lambda d: type(d).__name__,
+)
+def test_the_expected_excitation_is_the_mean_of_what_the_env_applies(dist):
+    torch.manual_seed(0)
+    mlp_output = torch.randn(6, *np.atleast_1d(dist.input_dim))
+    expected = expected_excitation(dist, mlp_output)
+    assert expected.shape == (6, 80) and expected.min() >= 0.0 and expected.max() <= 1.0
+    dist.update(mlp_output)
+    draws = torch.stack([dist.sample() for _ in range(20_000)]).clamp(0.0, 1.0)  # the env clips
+    torch.testing.assert_close(expected, draws.mean(dim=0), atol=0.012, rtol=0.0)  # 4 sd of a 20k-sample mean
+    # It is the noisy policy's average, not its clipped mean (which switches most of a wide Gaussian's muscles off).
+    if isinstance(dist, (GaussianDistribution, LatticeDistribution)) and not isinstance(
+        dist, SigmoidGaussianDistribution
+    ):
+        assert (expected - dist.deterministic_output(mlp_output).clamp(0.0, 1.0)).abs().max() > 0.1
+
+
+def test_the_clipped_gaussian_mean_tends_to_the_clipped_mean_as_the_noise_vanishes():
+    mean = torch.linspace(-1.0, 2.0, 31, dtype=torch.float64)
+    narrow = clipped_gaussian_mean(mean, torch.full_like(mean, 1e-6))
+    torch.testing.assert_close(narrow, mean.clamp(0.0, 1.0), atol=1e-6, rtol=0.0)  # at 0 and 1 it is std·φ(0) off
+    wide = clipped_gaussian_mean(mean, torch.full_like(mean, 1.0))
+    assert (wide.diff() > 0).all()  # monotone in the mean
+    assert torch.isclose(clipped_gaussian_mean(torch.tensor(0.5), torch.tensor(3.0)), torch.tensor(0.5))  # symmetric
 
 
 @pytest.mark.parametrize(

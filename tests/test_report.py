@@ -111,10 +111,11 @@ def test_render_writes_a_video_of_the_expected_frames_and_size(runs, tmp_path):
     out = tmp_path / "walk.mp4"
     cmd = [str(BIN / "coevo"), "render", str(runs / "sweeps" / "debug" / "shared"), "--design",
            str(runs / "sweeps" / "debug" / "best_design.json"), "--seconds", "0.4", "--fps", "20", "--width", "160",
-           "--height", "120", "--out", str(out), "--json"]  # fmt: skip
+           "--height", "120", "--out", str(out), "--policy", "expected", "--json"]  # fmt: skip
     done = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout)
+    assert result["policy"] == "expected"
     frames = list(iio.imiter(out, plugin="FFMPEG"))
     assert len(frames) == result["frames"] >= 1 and frames[0].shape == (120, 160, 3)
     # 0.4 s at 20 fps: 8 frames, fewer only if the body fell first.

@@ -336,13 +336,16 @@ def test_a_candidate_is_evaluated_once_where_every_episode_is_the_same():
     assert eval_episodes(load("default", ["terrain=rough", "sweep.eval_episodes=3"])) == 3
     assert eval_episodes(load("default", ["terrain=walk", "task.random_start=true"])) == 8
     assert eval_episodes(load("default", ["terrain=walk", "sweep.eval_policy=sampled"])) == 8
+    assert eval_episodes(load("default", ["terrain=walk", "sweep.eval_policy=expected"])) == 1
     # Why one is exact on walk and stair: a deterministic policy runs the same episode whatever the seed.
     ctl = load_controller("sde")
     triads = ctl.space.decode(ctl.default_z()).triads
-    for terrain in ("walk", "stair"):
-        many = evaluate(ctl, triads, terrain, episodes=3, seed=0)
+    for terrain, policy in (("walk", "mean"), ("stair", "mean"), ("walk", "expected")):
+        many = evaluate(ctl, triads, terrain, episodes=3, seed=0, policy=policy)
         assert np.ptp([e["return"] for e in many["per_episode"]]) < 1e-6 * abs(many["return_mean"])
         # (to float precision: the policy runs batched over 3 envs or over 1)
-        assert evaluate(ctl, triads, terrain, episodes=1, seed=40)["return_mean"] == pytest.approx(many["return_mean"])
+        assert evaluate(ctl, triads, terrain, episodes=1, seed=40, policy=policy)["return_mean"] == pytest.approx(
+            many["return_mean"]
+        )
     rough = evaluate(ctl, triads, "rough", episodes=3, seed=0)
     assert len({e["return"] for e in rough["per_episode"]}) == 3

@@ -312,17 +312,34 @@ def test_a_sampled_evaluation_repeats_with_its_seed_and_leaves_torch_generator_a
     triads = ctl.space.decode(ctl.default_z()).triads
     mean = evaluate(ctl, triads, "walk", episodes=2, seed=0)
     torch.manual_seed(123)
-    a = evaluate(ctl, triads, "walk", episodes=2, seed=0, noise_seed=7)
+    a = evaluate(ctl, triads, "walk", episodes=2, seed=0, policy="sampled", noise_seed=7)
     after = torch.rand(3)
     torch.manual_seed(123)
     assert torch.equal(torch.rand(3), after)  # the evaluation drew from a fork of torch's generator
-    b = evaluate(ctl, triads, "walk", episodes=2, seed=0, noise_seed=7)
-    other = evaluate(ctl, triads, "walk", episodes=2, seed=0, noise_seed=8)
+    b = evaluate(ctl, triads, "walk", episodes=2, seed=0, policy="sampled", noise_seed=7)
+    other = evaluate(ctl, triads, "walk", episodes=2, seed=0, policy="sampled", noise_seed=8)
     returns = [[e["return"] for e in r["per_episode"]] for r in (mean, a, b, other)]
     assert returns[1] == returns[2]  # the same noise seed, the same episodes
     assert returns[1] != returns[0] and returns[1] != returns[3]
     assert returns[0][0] == pytest.approx(returns[0][1], rel=1e-6)  # the mean: one start, one episode
     assert returns[1][0] != pytest.approx(returns[1][1], rel=1e-3)  # the noise makes them differ
+
+
+def test_the_expected_excitation_policy_is_deterministic_and_myosuite_agrees(sde_run, capsys):
+    run, _ = sde_run
+    ctl = load_controller(run)
+    triads = ctl.space.decode(ctl.default_z()).triads
+    mean = evaluate(ctl, triads, "walk", episodes=2, seed=0)
+    expected = evaluate(ctl, triads, "walk", episodes=2, seed=0, policy="expected")
+    returns = [e["return"] for e in expected["per_episode"]]
+    assert returns[0] == pytest.approx(returns[1], rel=1e-6)  # no noise: one start, one episode
+    assert returns[0] != pytest.approx(mean["per_episode"][0]["return"], rel=1e-6)  # another policy than the mean
+    ref = evaluate_in_myosuite(ctl, triads, "walk", episodes=1, seed=0, policy="expected")
+    assert ref["per_episode"][0]["length"] == expected["per_episode"][0]["length"]
+    assert ref["per_episode"][0]["return"] == pytest.approx(returns[0], rel=1e-6, abs=1e-6)
+    assert main(["eval", str(run), "--episodes", "1", "--json", "--policy", "expected"]) == 0
+    assert json.loads(capsys.readouterr().out)["return_mean"] == pytest.approx(returns[0], rel=1e-6)
+    assert (pd.read_parquet(run / "evaluations")["policy"] == "expected").sum() == 1
 
 
 def test_eval_cli(sde_run, capsys):
@@ -339,11 +356,15 @@ def test_eval_cli(sde_run, capsys):
     assert len({round(e["return"], 6) for e in episodes}) == 3
     table = pd.read_parquet(run / "evaluations")
     assert set(table["start"]) == {"init", "random"} and (table["start"] == "random").sum() == 3
-    assert main(["eval", str(run), "--episodes", "2", "--json", "--sampled", "--seed", "4"]) == 0
+    assert main(["eval", str(run), "--episodes", "2", "--json", "--policy", "sampled", "--seed", "4"]) == 0
     assert json.loads(capsys.readouterr().out)["policy"] == "sampled"
     assert (pd.read_parquet(run / "evaluations")["policy"] == "sampled").sum() == 2
-    assert main(["eval", str(run), "--episodes", "2", "--sampled", "--in-myosuite", "--z", ",".join(["0"] * 15)]) == 2
-    assert "--sampled" in capsys.readouterr().err
+    zeros = ",".join(["0"] * 15)
+    assert main(["eval", str(run), "--episodes", "2", "--policy", "sampled", "--in-myosuite", "--z", zeros]) == 2
+    assert "--policy sampled" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["eval", str(run), "--episodes", "1", "--policy", "noisy"])
+    assert "invalid choice: 'noisy'" in capsys.readouterr().err
 
 
 def test_train_cli_progress_and_json(small_basis_file, tmp_path, capsys):

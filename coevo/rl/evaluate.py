@@ -21,12 +21,13 @@ from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 
 from coevo.errors import InputError
-from coevo.experiment import ExperimentConfig, stored_config
+from coevo.experiment import POLICIES, EvalPolicy, ExperimentConfig, stored_config
 from coevo.location import Location
 from coevo.morphology.spaces import DesignSpace
 from coevo.results.store import write_part
 from coevo.rl import checkpoint
 from coevo.rl.design import DesignPolicy
+from coevo.rl.exploration import expected_excitation
 from coevo.sim.gait import METRICS as GAIT_METRICS
 from coevo.sim.gait import GaitProbe, GaitTrace, gait_metrics, mean_metrics
 from coevo.sim.myoleg import load_model
@@ -47,9 +48,11 @@ class Controller:
     iteration: int
 
     @torch.inference_mode()
-    def act(self, obs: TensorDict, sampled: bool = False) -> torch.Tensor:
-        """Excitations for observations ``obs``: the policy's mean, or (``sampled``) a draw with its noise."""
-        return self.actor(obs, stochastic_output=sampled)
+    def act(self, obs: TensorDict, policy: EvalPolicy = "mean") -> torch.Tensor:
+        """Excitations for observations ``obs`` as ``policy`` acts (:data:`coevo.experiment.POLICIES`)."""
+        if policy == "expected":
+            return expected_excitation(self.actor.distribution, self.actor.mlp(self.actor.get_latent(obs)))
+        return self.actor(obs, stochastic_output=policy == "sampled")
 
     def with_random_start(self) -> Controller:
         """The same controller, evaluated from MyoSuite's 'random' reset (``task.random_start``)."""
@@ -194,12 +197,14 @@ def evaluate(
     task: TaskConfig | None = None,
     threads: int = 1,
     env: MyoLegVecEnv | None = None,
+    policy: EvalPolicy = "mean",
     noise_seed: int | None = None,
 ) -> dict[str, Any]:
     """E episodes of ``controller`` on the body ``triads``: return, length, falls and gait metrics.
 
-    The controller acts with its mean (deterministic), or with ``noise_seed`` as PPO's rollouts act: its
-    exploration noise sampled, from torch's generator seeded ``noise_seed`` (the global generator is left as it was).
+    The controller acts as ``policy`` says: its mean, the excitation its noise applies on average (``expected``;
+    both deterministic), or as PPO's rollouts act (``sampled``): its exploration noise drawn from torch's generator
+    seeded ``noise_seed`` (default ``seed``; the global generator is left as it was).
 
     Per episode and as means over them (``gait``: :func:`coevo.sim.gait.gait_metrics`), and per terrain
     (``per_terrain``). ``triads`` None: each episode's body is the design policy's mean at its start state
@@ -214,6 +219,8 @@ def evaluate(
 
     if episodes < 1:
         raise InputError(f"episodes must be >= 1, got {episodes}")
+    if policy not in POLICIES:
+        raise InputError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
     # The env gives the groups the controller reads, whatever the terrain it is evaluated on.
     task = dataclasses.replace(task or controller.cfg.task, terrain_obs=terrain_obs(controller.cfg))
     mix = parse_terrain(terrain)
@@ -237,13 +244,13 @@ def evaluate(
     traces = [GaitTrace(dt=task.frame_skip * probe.timestep) for _ in range(episodes)]
     for i, trace in enumerate(traces):
         probe.sample(env.batch.datas[i], trace)
-    sampled = noise_seed is not None
+    sampled = policy == "sampled"
     try:
         with torch.random.fork_rng(devices=[], enabled=sampled):
             if sampled:
-                torch.manual_seed(noise_seed)
+                torch.manual_seed(seed if noise_seed is None else noise_seed)
             for _ in range(task.max_episode_steps):
-                obs, _, dones, extras = env.step(controller.act(obs, sampled))
+                obs, _, dones, extras = env.step(controller.act(obs, policy))
                 diverged += int(extras["diverged"].sum())
                 log = extras["log"]
                 done = dones.numpy()
@@ -273,9 +280,17 @@ def evaluate(
 
 
 def evaluate_in_myosuite(
-    controller: Controller, triads: np.ndarray, terrain: str, episodes: int = 8, seed: int = 0
+    controller: Controller,
+    triads: np.ndarray,
+    terrain: str,
+    episodes: int = 8,
+    seed: int = 0,
+    policy: EvalPolicy = "mean",
 ) -> dict[str, Any]:
-    """The same episodes in MyoSuite's ``gym.make`` env with the body's rows written into its model."""
+    """The same episodes in MyoSuite's ``gym.make`` env with the body's rows written into its model.
+
+    ``policy`` is ``mean`` or ``expected``: a sampled policy's noise is drawn in coevo's batched env only.
+    """
     import gymnasium as gym
     import myosuite  # noqa: F401  (registers the envs)
 
@@ -284,6 +299,8 @@ def evaluate_in_myosuite(
     from coevo.sim.terrain import TERRAINS, even_split, parse_terrain
 
     task = controller.cfg.task
+    if policy not in ("mean", "expected"):
+        raise InputError(f"MyoSuite's env runs the mean or expected policy (sampled: coevo's only), got {policy!r}")
     if terrain_obs(controller.cfg):
         raise InputError("--in-myosuite: this controller reads the terrain group, which MyoSuite's envs do not give")
     registered = {"max_episode_steps": TaskConfig().max_episode_steps, "terrain_obs": None, "random_start": False}
@@ -306,7 +323,7 @@ def evaluate_in_myosuite(
             obs = TensorDict(
                 {"policy": torch.as_tensor(o, dtype=torch.float32)[None], "design": design}, batch_size=[1]
             )
-            o, r, term, trunc, _ = env.step(controller.act(obs)[0].numpy())
+            o, r, term, trunc, _ = env.step(controller.act(obs, policy)[0].numpy())
             total, length = total + float(r), length + 1
             if term or trunc or length >= task.max_episode_steps:
                 fell = bool(term)

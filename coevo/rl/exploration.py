@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 import torch
 from rsl_rl.modules import BetaDistribution, GaussianDistribution
 from rsl_rl.modules.distribution import Distribution
@@ -326,3 +327,41 @@ class LatticeDistribution(Distribution):
         old_mean, old_std = old_params
         new_mean, new_std = new_params
         return torch.distributions.kl_divergence(Normal(old_mean, old_std), Normal(new_mean, new_std)).sum(dim=-1)
+
+
+#: Gauss–Hermite nodes and weights for the sigmoid's expectation (32 nodes: exact to float32 for these widths).
+_HERMITE = tuple(torch.as_tensor(x, dtype=torch.float64) for x in np.polynomial.hermite.hermgauss(32))
+
+
+def clipped_gaussian_mean(mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+    """E[clip(x, 0, 1)] for x ~ N(mean, std²), elementwise: the excitation a clipping env applies, on average.
+
+    E[clip(x, 0, 1)] = ∫₀¹ P(x > t) dt = 1 − std · (G(z₁) − G(z₀)), z_t = (t − mean) / std, with G the integral
+    of the normal cdf, G(z) = z Φ(z) + φ(z).
+    """
+    normal = Normal(torch.zeros((), dtype=mean.dtype), torch.ones((), dtype=mean.dtype))
+
+    def integral(z: torch.Tensor) -> torch.Tensor:
+        return z * normal.cdf(z) + normal.log_prob(z).exp()
+
+    return (1.0 - std * (integral((1.0 - mean) / std) - integral(-mean / std))).clamp(0.0, 1.0)
+
+
+def expected_excitation(distribution: Distribution, mlp_output: torch.Tensor) -> torch.Tensor:
+    """The mean excitation the env applies under the policy's noise, for the actor's MLP output (batch, muscles).
+
+    A deterministic policy that is the noisy policy's average, unlike the mean of a Gaussian whose samples the env
+    clips: with most of the mass below 0 (PPO pushes the means there and grows the std) the clipped mean leaves a
+    muscle off that the noisy policy fires through the tail. Gaussian distributions (rsl-rl's, heteroscedastic,
+    correlated and lattice, whose marginals these are): E[clip(x, 0, 1)]; the sigmoid: E[sigmoid(u)] by
+    Gauss–Hermite quadrature; Beta: its mean, which is in range already.
+    """
+    if isinstance(distribution, BetaDistribution):
+        return distribution.deterministic_output(mlp_output)
+    distribution.update(mlp_output)
+    mean, std = distribution.mean, distribution.std.expand_as(distribution.mean)
+    if isinstance(distribution, SigmoidGaussianDistribution):
+        nodes, weights = (t.to(mean.dtype) for t in _HERMITE)
+        u = mean[..., None] + math.sqrt(2.0) * std[..., None] * nodes
+        return (distribution.squash(u) * weights).sum(dim=-1) / math.sqrt(math.pi)
+    return clipped_gaussian_mean(mean, std)

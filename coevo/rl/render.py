@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from coevo.errors import InputError
+from coevo.experiment import EvalPolicy
 from coevo.rl.evaluate import Controller
 from coevo.sim.gait import GaitProbe, GaitTrace, gait_metrics
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
@@ -49,9 +50,15 @@ def frames(
     height: int = 480,
     seed: int = 0,
     summary: dict[str, Any] | None = None,
+    policy: EvalPolicy = "mean",
 ) -> Iterator[np.ndarray]:
-    """RGB frames (height, width, 3) of a deterministic rollout; ``summary`` receives its gait metrics and end."""
+    """RGB frames (height, width, 3) of a deterministic rollout; ``summary`` receives its gait metrics and end.
+
+    ``policy``: the controller's ``mean`` or its ``expected`` excitation (``coevo eval --policy``).
+    """
     check_gl()
+    if policy not in ("mean", "expected"):
+        raise InputError(f"render shows a deterministic rollout: the policy is mean or expected, got {policy!r}")
     if seconds <= 0 or fps <= 0 or width < 16 or height < 16:
         raise InputError(f"render: seconds and fps must be > 0 and the size at least 16x16, got {seconds}, {fps}, "
                          f"{width}x{height}")  # fmt: skip
@@ -89,7 +96,7 @@ def frames(
                 renderer.update_scene(data, camera)
                 count += 1
                 yield renderer.render()
-            obs, _, done, extras = env.step(controller.act(obs))
+            obs, _, done, extras = env.step(controller.act(obs, policy))
             if bool(done[0]):
                 end = "fell" if float(extras["log"]["Episode/fell"][0]) else "episode end"
                 break
@@ -112,6 +119,7 @@ def render(
     width: int = 640,
     height: int = 480,
     seed: int = 0,
+    policy: EvalPolicy = "mean",
 ) -> dict[str, Any]:
     """Write the rollout's video to ``out``: MP4 through imageio-ffmpeg (GIF for a ``.gif`` name or without it).
 
@@ -128,7 +136,7 @@ def render(
         out = out.with_suffix(".gif")
     out.parent.mkdir(parents=True, exist_ok=True)
     summary: dict[str, Any] = {}
-    rollout = frames(controller, triads, terrain, seconds, fps, width, height, seed, summary)
+    rollout = frames(controller, triads, terrain, seconds, fps, width, height, seed, summary, policy)
     first = next(rollout)
     tmp = out.with_name(f".{out.name}.tmp{out.suffix}")
     if out.suffix == ".mp4":

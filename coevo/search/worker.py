@@ -148,9 +148,8 @@ class CandidateWorker:
 
     def _evaluate(self, triads: np.ndarray, eval_seed: int) -> dict[str, Any]:
         """The generation's evaluation episodes on the kept env, with the env steps they took."""
-        noise_seed = eval_seed if self.cfg.sweep.eval_policy == "sampled" else None
         out = evaluate(self.controller, triads, self.cfg.terrain, self.episodes, eval_seed, env=self.eval_env,
-                       noise_seed=noise_seed)  # fmt: skip
+                       policy=self.cfg.sweep.eval_policy)  # fmt: skip
         return {**out, "env_steps": int(sum(e["length"] for e in out["per_episode"]))}
 
     def shared_state(self) -> Weights:
