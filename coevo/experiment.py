@@ -240,6 +240,11 @@ class SweepConfig:
         "the policy's mean on a fixed ground and start: walk, hilly, stair — else 8)",
         ge=1,
     )
+    eval_seeds: Literal["generation", "fixed"] = option(
+        "generation",
+        "the evaluation episodes' seeds (their starts and grounds): drawn anew each generation, or the same in every "
+        "generation (common random numbers: generation means differ by their controller and bodies only)",
+    )
     eval_policy: EvalPolicy = option(
         "mean",
         "what a candidate's evaluation runs: the policy's mean (deterministic); the policy as PPO trains it, its "

@@ -306,9 +306,25 @@ def test_fine_tuning_levers_train_are_recorded_and_resume_to_the_same_rows(small
     assert load_table(part, "generations").accepted.tolist() == gens.accepted.tolist()
 
 
+def test_fixed_evaluation_seeds_meet_every_generation_with_the_same_starts(tmp_path):
+    # The fixed body and a frozen controller: whatever differs between candidates' return_before is the seeds.
+    before = {}
+    for seeds in ("generation", "fixed"):
+        cfg = load("fixed", [*TINY, "sweep.update=frozen", "task.random_start=true", f"sweep.eval_seeds={seeds}"])
+        sweep(cfg, tmp_path / seeds)
+        c = load_table(tmp_path / seeds, "candidates")
+        before[seeds] = c.groupby("generation").return_before.agg(["min", "max"])
+    fixed, drawn = before["fixed"], before["generation"]
+    assert (fixed["min"] == fixed["max"]).all() and fixed["min"].nunique() == 1  # one figure in every generation
+    assert (drawn["min"] == drawn["max"]).all()  # within a generation the seeds are shared either way
+    assert drawn["min"].nunique() == 2  # across generations the starts are drawn anew
+    assert drawn["min"].iloc[0] == fixed["min"].iloc[0]  # generation 0 meets the same starts in both
+
+
 @pytest.mark.parametrize(
     ("setting", "message"),
     [
+        ("sweep.eval_seeds=random", "eval_seeds"),
         ("sweep.finetune_optimizer=kept", "finetune_optimizer"),
         ("sweep.finetune_std=fixed", "finetune_std"),
         ("sweep.update=trust", "sweep.update"),

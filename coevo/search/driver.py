@@ -310,7 +310,7 @@ def sweep(
             gen_start = time.perf_counter()
             zs = np.asarray(state.es.ask()) if state.es is not None else np.zeros((sw.population, 0))
             ref = ray.put(state.weights)
-            eval_seed = 1000 * sw.seed + 10 * g
+            eval_seed = 1000 * sw.seed + (10 * g if sw.eval_seeds == "generation" else 0)
             submit = functools.partial(_submit_candidate, ref, zs, eval_seed, 100_000 * (sw.seed + 1) + 100 * g)
             got = dispatch(list(range(len(zs))), submit, sw.attempts, slots=workers, ping=lambda w: w.pid.remote(),
                            label="sweep worker")  # fmt: skip
