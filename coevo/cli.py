@@ -19,7 +19,7 @@ import numpy as np
 from coevo import __version__
 from coevo.config import ConfigError, to_dict, write_config
 from coevo.errors import InputError
-from coevo.experiment import POLICIES, ExperimentConfig, load
+from coevo.experiment import DETERMINISTIC_POLICIES, POLICIES, ExperimentConfig, load
 
 
 def _config(args: argparse.Namespace) -> ExperimentConfig:
@@ -632,7 +632,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--height", type=int, default=480)
     p.add_argument(
         "--policy",
-        choices=("mean", "expected"),
+        choices=DETERMINISTIC_POLICIES,
         default="mean",
         help="how the controller acts: its mean, or the excitation its noise applies on average",
     )

@@ -195,6 +195,8 @@ class TrainConfig:
 #: :func:`coevo.rl.exploration.expected_excitation`).
 EvalPolicy = Literal["mean", "sampled", "expected"]
 POLICIES: tuple[str, ...] = get_args(EvalPolicy)
+#: The policies that act without noise: what MyoSuite's own env and a rendered rollout run.
+DETERMINISTIC_POLICIES: tuple[str, ...] = ("mean", "expected")
 
 
 @dataclass(frozen=True)

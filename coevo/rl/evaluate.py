@@ -21,7 +21,7 @@ from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 
 from coevo.errors import InputError
-from coevo.experiment import POLICIES, EvalPolicy, ExperimentConfig, stored_config
+from coevo.experiment import DETERMINISTIC_POLICIES, POLICIES, EvalPolicy, ExperimentConfig, stored_config
 from coevo.location import Location
 from coevo.morphology.spaces import DesignSpace
 from coevo.results.store import write_part
@@ -299,7 +299,7 @@ def evaluate_in_myosuite(
     from coevo.sim.terrain import TERRAINS, even_split, parse_terrain
 
     task = controller.cfg.task
-    if policy not in ("mean", "expected"):
+    if policy not in DETERMINISTIC_POLICIES:
         raise InputError(f"MyoSuite's env runs the mean or expected policy (sampled: coevo's only), got {policy!r}")
     if terrain_obs(controller.cfg):
         raise InputError("--in-myosuite: this controller reads the terrain group, which MyoSuite's envs do not give")

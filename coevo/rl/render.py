@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from coevo.errors import InputError
-from coevo.experiment import EvalPolicy
+from coevo.experiment import DETERMINISTIC_POLICIES, EvalPolicy
 from coevo.rl.evaluate import Controller
 from coevo.sim.gait import GaitProbe, GaitTrace, gait_metrics
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
@@ -57,7 +57,7 @@ def frames(
     ``policy``: the controller's ``mean`` or its ``expected`` excitation (``coevo eval --policy``).
     """
     check_gl()
-    if policy not in ("mean", "expected"):
+    if policy not in DETERMINISTIC_POLICIES:
         raise InputError(f"render shows a deterministic rollout: the policy is mean or expected, got {policy!r}")
     if seconds <= 0 or fps <= 0 or width < 16 or height < 16:
         raise InputError(f"render: seconds and fps must be > 0 and the size at least 16x16, got {seconds}, {fps}, "
