@@ -261,6 +261,12 @@ class SweepConfig:
     check_bodies: int | None = option(
         None, "update checked: the generation's best bodies both controllers are compared on (null: all of them)", ge=1
     )
+    check_seeds: Literal["fitness", "fresh"] = option(
+        "fitness",
+        "update checked: the starts both controllers are compared from: the fitness's own (the candidates' figures, "
+        "no extra evaluation of the incumbent), or fresh ones each generation that no fitness uses (both controllers "
+        "evaluated anew on every check body, so the incumbent is never selected on the starts that score it)",
+    )
     workers: int = option(2, "Ray actors living for the whole sweep", ge=1)
     worker_cpus: int = option(1, "CPUs each worker takes (its sim threads and torch threads)", ge=1)
     worker_envs: int = option(16, "envs of each worker's VecEnv during fine-tuning", ge=1)

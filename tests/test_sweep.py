@@ -321,9 +321,31 @@ def test_fixed_evaluation_seeds_meet_every_generation_with_the_same_starts(tmp_p
     assert drawn["min"].iloc[0] == fixed["min"].iloc[0]  # generation 0 meets the same starts in both
 
 
+def test_a_check_from_fresh_seeds_evaluates_both_controllers_anew(small_basis_file, tmp_path):
+    # No fine-tuning: the best candidate's weights are the incumbent's, so a paired check must score them equal.
+    same = ["sweep.update=checked", "sweep.finetune_iterations=0", "task.random_start=true", "sweep.eval_seeds=fixed"]
+    gens, cands = {}, {}
+    for seeds in ("fitness", "fresh"):
+        sweep(tiny(small_basis_file, *same, f"sweep.check_seeds={seeds}"), tmp_path / seeds)
+        gens[seeds] = load_table(tmp_path / seeds, "generations")
+        cands[seeds] = load_table(tmp_path / seeds, "candidates")
+    for seeds, g in gens.items():
+        assert g.check_candidate.tolist() == pytest.approx(g.check_incumbent.tolist()), seeds
+        assert g.accepted.all(), seeds
+    # The fitness's seeds: the incumbent's figures are the candidates' return_before; fresh ones score it elsewhere.
+    before = {s: c.groupby("generation").return_before.mean().tolist() for s, c in cands.items()}
+    assert gens["fitness"].check_incumbent.tolist() == pytest.approx(before["fitness"])
+    assert before["fresh"] == pytest.approx(before["fitness"])  # the fitness itself is untouched by the check
+    assert all(abs(a - b) > 1e-6 for a, b in zip(gens["fresh"].check_incumbent, before["fresh"], strict=True))
+    # Its env steps count: both controllers on all 3 bodies, against the candidate on the 2 others.
+    check = {s: gens[s].env_steps.diff().iloc[-1] - cands[s].query("generation == 1").env_steps.sum() for s in gens}
+    assert check["fresh"] > check["fitness"] > 0
+
+
 @pytest.mark.parametrize(
     ("setting", "message"),
     [
+        ("sweep.check_seeds=random", "check_seeds"),
         ("sweep.eval_seeds=random", "eval_seeds"),
         ("sweep.finetune_optimizer=kept", "finetune_optimizer"),
         ("sweep.finetune_std=fixed", "finetune_std"),

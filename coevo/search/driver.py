@@ -310,7 +310,7 @@ def sweep(
             gen_start = time.perf_counter()
             zs = np.asarray(state.es.ask()) if state.es is not None else np.zeros((sw.population, 0))
             ref = ray.put(state.weights)
-            eval_seed = 1000 * sw.seed + (10 * g if sw.eval_seeds == "generation" else 0)
+            eval_seed = fitness_seeds(sw.seed, g, sw.eval_seeds)
             submit = functools.partial(_submit_candidate, ref, zs, eval_seed, 100_000 * (sw.seed + 1) + 100 * g)
             got = dispatch(list(range(len(zs))), submit, sw.attempts, slots=workers, ping=lambda w: w.pid.remote(),
                            label="sweep worker")  # fmt: skip
@@ -331,7 +331,9 @@ def sweep(
             check: dict[str, Any] = {"accepted": None, "check_incumbent": math.nan, "check_candidate": math.nan}
             check_steps = 0
             if sw.update == "checked" and ok:
-                check, check_steps, interrupted = _checked(done, zs, eval_seed, workers, sw.check_bodies, sw.attempts)
+                check_seed = eval_seed if sw.check_seeds == "fitness" else check_seeds(sw.seed, g)
+                check, check_steps, interrupted = _checked(done, zs, check_seed, workers, sw.check_bodies, sw.attempts,
+                                                           ref if sw.check_seeds == "fresh" else None)  # fmt: skip
                 if interrupted:  # the generation is redone on resume, its candidate rows replaced
                     break
             # A rejected check keeps the incumbent; the generation's best design is tracked all the same.
@@ -404,27 +406,53 @@ def _finetune_gain(done: dict[int, dict[str, Any]]) -> float:
     return float(np.mean(gains)) if gains else math.nan
 
 
+def fitness_seeds(seed: int, generation: int, scheme: str) -> int:
+    """The first evaluation seed of a generation's candidates (episode i is seeded this + i)."""
+    return 1000 * seed + (10 * generation if scheme == "generation" else 0)
+
+
+def check_seeds(seed: int, generation: int) -> int:
+    """The first seed of a generation's ``check_seeds: fresh`` check: a range no fitness of any sweep seed uses."""
+    return 1_000_000 + 1000 * seed + 10 * generation
+
+
 def _checked(
-    done: dict[int, dict[str, Any]], zs: np.ndarray, eval_seed: int, workers: list, bodies: int | None, attempts: int
+    done: dict[int, dict[str, Any]],
+    zs: np.ndarray,
+    seed: int,
+    workers: list,
+    bodies: int | None,
+    attempts: int,
+    incumbent_ref: Any = None,
 ) -> tuple[dict[str, Any], int, bool]:
     """Update rule ``checked``: whether the best candidate's weights beat the incumbent on the best bodies.
 
-    Both are compared on the same bodies, seeds and episodes: the incumbent's figures are the candidates'
-    ``return_before`` (it was evaluated on each body before fine-tuning), the best candidate's are its own fitness
-    plus an evaluation on each other elite body. Returns the figures, the env steps the check took, and whether it
-    was interrupted.
+    Both are compared on the same bodies, seeds and episodes. Without ``incumbent_ref`` the seeds are the
+    fitness's: the incumbent's figures are the candidates' ``return_before`` (it was evaluated on each body before
+    fine-tuning), the best candidate's its own fitness plus an evaluation on each other elite body. With it (the
+    incumbent's weights, ``check_seeds: fresh``) both are evaluated anew on every elite body from ``seed``. Returns
+    the figures, the env steps the check took, and whether it was interrupted.
     """
     import ray
 
     good = sorted((i for i in done if done[i]["status"] != "failed"), key=lambda i: -done[i]["fitness"])
     best, others = good[0], good[1:bodies]  # bodies None: every body of the generation
     ref = ray.put(done[best]["weights"])
-    got = dispatch(others, lambda e, worker, _: worker.check.remote(ref, zs[e], eval_seed), attempts, slots=workers,
-                   ping=lambda w: w.pid.remote(), label="sweep worker")  # fmt: skip
-    checked = [e for e in others if e in got.outcomes and got.outcomes[e].ok]
-    candidate = [done[best]["fitness"], *(got.outcomes[e].result["return_mean"] for e in checked)]
-    incumbent = [done[e]["return_before"] for e in (best, *checked)]
-    steps = sum(got.outcomes[e].result["env_steps"] for e in checked)
+    elite = others if incumbent_ref is None else [best, *others]
+    jobs = [(e, ref) for e in elite] + ([] if incumbent_ref is None else [(e, incumbent_ref) for e in elite])
+    got = dispatch(list(range(len(jobs))), lambda j, worker, _: worker.check.remote(jobs[j][1], zs[jobs[j][0]], seed),
+                   attempts, slots=workers, ping=lambda w: w.pid.remote(), label="sweep worker")  # fmt: skip
+    ran = {j: got.outcomes[j].result for j in got.outcomes if got.outcomes[j].ok}
+    steps = sum(r["env_steps"] for r in ran.values())
+    if incumbent_ref is None:
+        checked = [e for j, (e, _) in enumerate(jobs) if j in ran]
+        candidate = [done[best]["fitness"], *(ran[j]["return_mean"] for j in range(len(jobs)) if j in ran)]
+        incumbent = [done[e]["return_before"] for e in (best, *checked)]
+    else:  # a body counts where both of its evaluations ran
+        n = len(elite)
+        both = [k for k in range(n) if k in ran and k + n in ran]
+        candidate = [ran[k]["return_mean"] for k in both] or [math.nan]
+        incumbent = [ran[k + n]["return_mean"] for k in both] or [math.nan]
     figures = {"accepted": bool(np.mean(candidate) >= np.mean(incumbent)),
                "check_incumbent": float(np.mean(incumbent)), "check_candidate": float(np.mean(candidate))}  # fmt: skip
     return figures, steps, got.interrupted
