@@ -241,7 +241,7 @@ def _first_comment(path: Path) -> str:
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
-    """Benchmarks: ``coevo bench sim`` (the simulation) and ``coevo bench train`` (the training loop)."""
+    """Benchmarks: ``coevo bench sim | train | learn | eval | sweep | study | render``; one function each."""
     if args.what == "learn":
         from coevo.rl.learn_bench import Entrant, run_learn_bench
 
@@ -252,6 +252,10 @@ def cmd_bench(args: argparse.Namespace) -> None:
         from coevo.rl.bench import run_train_bench
 
         figures, text = run_train_bench(_config(args), args.iterations, args.rounds or 2, args.naive_envs)
+    elif args.what == "eval":
+        from coevo.rl.eval_bench import run_eval_bench
+
+        figures, text = run_eval_bench(args.controller, args.episodes, args.rounds or 2)
     elif args.what == "render":
         from coevo.rl.render import run_render_bench
 
@@ -330,10 +334,6 @@ def _body(args: argparse.Namespace, ctl: Any) -> tuple[Any, str, Any]:
 
     if args.design and args.z:
         raise ConfigError("give --design FILE or --z, not both")
-    if args.design == "policy":  # eval: the design policy picks each episode's body from its start state
-        if ctl.design_policy is None:
-            raise ConfigError(f"--design policy: {ctl.path} has no design policy")
-        return None, "design policy per episode", None
     if args.design == "policy":  # eval: the design policy picks each episode's body from its start state
         if ctl.design_policy is None:
             raise ConfigError(f"--design policy: {ctl.path} has no design policy")
@@ -667,8 +667,9 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--list", action="store_true", help="list the shipped configs")
 
-    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim | train | learn | sweep | study | render`")
-    p.add_argument("what", choices=["sim", "train", "learn", "sweep", "study", "render"], help="what to benchmark")
+    p = add("bench", cmd_bench, "benchmarks: `coevo bench sim | train | learn | eval | sweep | study | render`")
+    p.add_argument("what", choices=["sim", "train", "learn", "eval", "sweep", "study", "render"],
+                   help="what to benchmark")  # fmt: skip
     p.add_argument("--rounds", type=int, help="rounds over all rows; each row keeps its best (sim: 3, train: 2)")
     g = p.add_argument_group("sim")
     g.add_argument("--envs", type=int, nargs="+", default=[1, 16, 64], help="batch sizes N")
@@ -685,6 +686,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument("--env-steps", type=int, default=500_000, help="budget of each config")
     g.add_argument("--out", default="results/bench-learn", help="folder of the runs (<out>/<config name>/)")
+    g = p.add_argument_group("eval")
+    g.add_argument("--controller", default="sde", help="a checkpoint, run folder or shipped controller's name")
+    g.add_argument("--episodes", type=int, default=8, help="episodes of each evaluation")
     g = p.add_argument_group("sweep (the config's sweep section; --seconds for raw mj_step)")
     g.add_argument("--generations", type=int, default=3, help="generations per sweep, the first a warm-up")
     g = p.add_argument_group("study (the config's runs by hand, then as a study; --seconds for raw mj_step)")

@@ -468,6 +468,23 @@ def test_bench_train_json(small_basis_file, capsys):
     )
 
 
+def test_bench_eval_json(sde_run, capsys):
+    run, _ = sde_run
+    assert main(["bench", "eval", "--controller", str(run), "--episodes", "2", "--rounds", "1", "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    rows = figures["rows"]
+    assert set(rows) == {f"coevo eval --policy {p}" for p in ("mean", "expected", "sampled")} | {
+        "MyoSuite's env (--in-myosuite, mean)"
+    }
+    assert all(r["env_steps_per_s"] > 0 and r["env_steps"] >= 2 for r in rows.values())
+    mean = rows["coevo eval --policy mean"]
+    assert figures["over_mean"]["coevo eval --policy mean"] == 1.0
+    # MyoSuite's env ran the same episodes as coevo's with the mean policy.
+    assert rows["MyoSuite's env (--in-myosuite, mean)"]["env_steps"] == mean["env_steps"]
+    assert rows["MyoSuite's env (--in-myosuite, mean)"]["return_mean"] == pytest.approx(mean["return_mean"], rel=1e-6)
+    assert main(["bench", "eval", "--controller", str(run), "--episodes", "0"]) == 2  # a one-line error
+
+
 def test_learning_curves_plot(sde_run, tmp_path):
     from coevo.results.figures import learning_curves
 
