@@ -37,6 +37,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(VENV)/bin/coevo bench sim
 	$(VENV)/bin/coevo bench train
+	$(VENV)/bin/coevo bench eval
 	$(VENV)/bin/coevo bench sweep
 	$(VENV)/bin/coevo bench render
 
