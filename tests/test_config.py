@@ -62,7 +62,8 @@ def test_shipped_configs_load_and_build_their_design_spaces(small_basis_file, mu
     for name, dim in expected.items():
         cfg = load(name, [f"design.basis={small_basis_file}"] if name not in ("fixed", "direct") else [])
         assert make_space(cfg.design, muscle_names).dim == dim, name
-    assert changes("random_starts") == {"task.random_start": True, "sweep.eval_policy": "expected"}
+    assert changes("random_starts") == {"task.random_start": True, "sweep.eval_policy": "expected",
+                                        "sweep.eval_seeds": "fixed"}  # fmt: skip
     cfg = load("no_symmetry")
     assert cfg.basis.symmetric is False and cfg.design.basis != load().design.basis
     asym = compute_basis(model, cfg.basis.__class__(samples=300, symmetric=False), "m", progress=False)
