@@ -331,9 +331,10 @@ def sweep(
             check: dict[str, Any] = {"accepted": None, "check_incumbent": math.nan, "check_candidate": math.nan}
             check_steps = 0
             if sw.update == "checked" and ok:
-                check_seed = eval_seed if sw.check_seeds == "fitness" else check_seeds(sw.seed, g)
-                check, check_steps, interrupted = _checked(done, zs, check_seed, workers, sw.check_bodies, sw.attempts,
-                                                           ref if sw.check_seeds == "fresh" else None)  # fmt: skip
+                fresh = sw.check_seeds == "fresh"
+                check, check_steps, interrupted = _checked(done, zs, check_seeds(sw.seed, g) if fresh else eval_seed,
+                                                           workers, sw.check_bodies, sw.attempts,
+                                                           ref if fresh else None)  # fmt: skip
                 if interrupted:  # the generation is redone on resume, its candidate rows replaced
                     break
             # A rejected check keeps the incumbent; the generation's best design is tracked all the same.
@@ -436,23 +437,25 @@ def _checked(
     import ray
 
     good = sorted((i for i in done if done[i]["status"] != "failed"), key=lambda i: -done[i]["fitness"])
-    best, others = good[0], good[1:bodies]  # bodies None: every body of the generation
-    ref = ray.put(done[best]["weights"])
-    elite = others if incumbent_ref is None else [best, *others]
-    jobs = [(e, ref) for e in elite] + ([] if incumbent_ref is None else [(e, incumbent_ref) for e in elite])
-    got = dispatch(list(range(len(jobs))), lambda j, worker, _: worker.check.remote(jobs[j][1], zs[jobs[j][0]], seed),
-                   attempts, slots=workers, ping=lambda w: w.pid.remote(), label="sweep worker")  # fmt: skip
-    ran = {j: got.outcomes[j].result for j in got.outcomes if got.outcomes[j].ok}
-    steps = sum(r["env_steps"] for r in ran.values())
-    if incumbent_ref is None:
-        checked = [e for j, (e, _) in enumerate(jobs) if j in ran]
-        candidate = [done[best]["fitness"], *(ran[j]["return_mean"] for j in range(len(jobs)) if j in ran)]
-        incumbent = [done[e]["return_before"] for e in (best, *checked)]
-    else:  # a body counts where both of its evaluations ran
-        n = len(elite)
-        both = [k for k in range(n) if k in ran and k + n in ran]
-        candidate = [ran[k]["return_mean"] for k in both] or [math.nan]
-        incumbent = [ran[k + n]["return_mean"] for k in both] or [math.nan]
+    elite = good[:bodies]  # bodies None: every body of the generation
+    best = elite[0]
+    weights = {"candidate": ray.put(done[best]["weights"])}
+    score: dict[tuple[str, int], float] = {}  # (whose weights, body) -> return
+    if incumbent_ref is None:  # the fitness's seeds: the candidates' own evaluations already scored these
+        score = {("candidate", best): done[best]["fitness"]} | {
+            ("incumbent", e): done[e]["return_before"] for e in elite
+        }
+    else:
+        weights["incumbent"] = incumbent_ref
+    jobs = [(who, e) for who in weights for e in elite if (who, e) not in score]
+    got = dispatch(list(range(len(jobs))), lambda j, worker, _: worker.check.remote(weights[jobs[j][0]], zs[jobs[j][1]],
+                   seed), attempts, slots=workers, ping=lambda w: w.pid.remote(), label="sweep worker")  # fmt: skip
+    ran = [(jobs[j], o.result) for j, o in got.outcomes.items() if o.ok]
+    score |= {job: r["return_mean"] for job, r in ran}
+    steps = sum(r["env_steps"] for _, r in ran)
+    counted = [e for e in elite if ("candidate", e) in score and ("incumbent", e) in score]  # both scored
+    candidate = [score["candidate", e] for e in counted] or [math.nan]
+    incumbent = [score["incumbent", e] for e in counted] or [math.nan]
     figures = {"accepted": bool(np.mean(candidate) >= np.mean(incumbent)),
                "check_incumbent": float(np.mean(incumbent)), "check_candidate": float(np.mean(candidate))}  # fmt: skip
     return figures, steps, got.interrupted
