@@ -81,6 +81,13 @@ def test_the_shipped_studies_are_valid():
     assert len({r.budget for r in compare.runs if r.kind == "sweep"} | {300_000}) == 1
     assert {r.cfg.train.init for r in compare.runs if r.kind == "train"} == {"sde"}
     assert {r.cfg.design.space for r in compare.runs if r.kind == "sweep"} == {"spectral", "direct", "fixed"}
+    # The same comparison from MyoSuite's random starts: the same runs, every one on the random_starts keys.
+    rs = load_study("compare_random_starts")
+    assert [r.run_id for r in rs.runs] == [r.run_id for r in compare.runs] and rs.final == compare.final
+    for a, b in zip(rs.runs, compare.runs, strict=True):
+        assert a.cfg.task.random_start and not b.cfg.task.random_start
+        assert (a.cfg.sweep.eval_policy, a.cfg.sweep.eval_seeds) == ("expected", "fixed")
+        assert (a.cfg.design, a.cfg.terrain, a.budget) == (b.cfg.design, b.cfg.terrain, b.budget)
     terrains = load_study("terrains")
     mixed = next(r for r in terrains.runs if r.run_id == "mixed")
     specialists = sum(r.budget for r in terrains.runs if r.run_id != "mixed")
@@ -309,6 +316,7 @@ def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny
     from coevo.analysis.report import report
     from coevo.experiment import load
     from coevo.rl.train import train
+    from coevo.search.driver import final_seeds, fitness_seeds
 
     # The start controller every entrant shares (a tiny one made here).
     ctl = tmp_path / "ctl"
@@ -334,6 +342,11 @@ def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny
     assert sorted(finals.index) == sorted(runs.index)
     assert finals.controller.map(lambda p: str(Path(p).parent)).eq(str(ctl)).all()  # one start controller
     assert (finals.finetune_iterations == 1).all() and (finals.episodes == 2).all()
+    # Scored on starts no search selected on: the final's evaluation seeds are none of a sweep's fitness seeds.
+    assert finals.eval_seed.tolist() == [final_seeds(s) for s in finals.seed]
+    schemes = ("fixed", "generation")
+    used = {fitness_seeds(s, g, m) + e for s in range(3) for g in range(9) for m in schemes for e in (0, 1)}
+    assert not set(finals.eval_seed) & used
     assert finals.sigma.map(len).eq(80).all()  # every muscle's triad, whatever the space
     for run_id, row in runs.iterrows():
         assert row.final_body_return == pytest.approx(finals.loc[run_id, "return_mean"])

@@ -149,7 +149,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "finals": (
-        2,
+        3,
         _table(
             ("entrant", _S),
             ("source", _S),
@@ -162,6 +162,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("kappa", _LIST),
             ("finetune_iterations", _I),
             ("episodes", _I),
+            ("eval_seed", _I),
             ("return_before", _F),
             ("return_mean", _F),
             *_OUTCOME,
@@ -203,6 +204,7 @@ ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {
     ("evaluations", 3): [("start", _S)],
     ("evaluations", 4): [("policy", _S)],
     ("finals", 2): _PER_TERRAIN,
+    ("finals", 3): [("eval_seed", _I)],
     ("runs", 2): [("final_body_return", _F)],
 }
 

@@ -417,6 +417,15 @@ def check_seeds(seed: int, generation: int) -> int:
     return 1_000_000 + 1000 * seed + 10 * generation
 
 
+def final_seeds(seed: int) -> int:
+    """The first evaluation seed of ``coevo final`` for ``seed``: a range no fitness or check of any sweep uses.
+
+    A comparison's last step scores every entrant's body on starts none of the searches selected on (from random
+    starts, a sweep's best body is partly the best on its own fitness episodes).
+    """
+    return 2_000_000 + 1000 * seed
+
+
 def _checked(
     done: dict[int, dict[str, Any]],
     zs: np.ndarray,

@@ -26,7 +26,7 @@ from coevo.morphology.spaces import DesignConfig, DesignSpace, latent_from_file
 from coevo.results.store import write_part
 from coevo.rl.shipped import fitting_controller
 from coevo.rl.train import code_version, config_hash, design_space, run_meta, with_run_basis
-from coevo.search.driver import STATE, controller_weights
+from coevo.search.driver import STATE, controller_weights, final_seeds
 from coevo.search.worker import CandidateWorker
 from coevo.sim.gait import METRICS as GAIT_METRICS
 from coevo.sim.terrain import KINDS as TERRAIN_KINDS
@@ -82,6 +82,9 @@ def final(
 ) -> dict[str, Any]:
     """Fine-tune the start controller on ``source``'s final body for ``iterations``, evaluate ``episodes``; record.
 
+    ``seed`` seeds the fine-tuning; the evaluation episodes are seeded from :func:`final_seeds` (``eval_seed`` in
+    the row), starts that no sweep's fitness or check used.
+
     ``cfg`` is the comparison's config: its terrain, ``sim``/``task``/``train`` sections and the sweep's
     fine-tuning levers (``sweep.worker_envs``, ``sweep.finetune_*``). The start controller is ``controller`` (a
     checkpoint, run folder or shipped name), else ``sweep.controller``, else the shipped controller that fits
@@ -102,7 +105,7 @@ def final(
     sw = dataclasses.replace(cfg.sweep, finetune_iterations=iterations, eval_episodes=episodes)
     worker = CandidateWorker(to_dict(dataclasses.replace(cfg, sweep=sw)), 0, body.space)
     try:
-        result = worker.evaluate_candidate(weights, body.z, seed, seed)
+        result = worker.evaluate_candidate(weights, body.z, final_seeds(seed), seed)
     finally:
         worker.close()
     triads = body.space.decode(np.asarray(body.z, dtype=float)).triads  # every muscle's, whatever the space
@@ -112,7 +115,8 @@ def final(
         "entrant": label, "source": body.source, "kind": body.kind, "controller": start_path,
         "space": body.space.name, "z": np.asarray(body.z, dtype=float).tolist(),
         "sigma": triads[:, 0].tolist(), "nu": triads[:, 1].tolist(), "kappa": triads[:, 2].tolist(),
-        "finetune_iterations": iterations, "episodes": episodes, "return_before": result["return_before"],
+        "finetune_iterations": iterations, "episodes": episodes, "eval_seed": final_seeds(seed),
+        "return_before": result["return_before"],
         "return_mean": result["fitness"], "return_std": result["return_std"], "length_mean": result["length_mean"],
         "fell_fraction": result["fell_fraction"], "diverged": result["diverged"], "env_steps": result["env_steps"],
         "wall_s": result["wall_s"],
