@@ -573,3 +573,20 @@ def test_train_init_takes_a_controller_made_before_newer_network_keys(tmp_path):
                            f"design.basis={shipped_controllers()['sde'] / 'basis.npz'}"])  # fmt: skip
     out = train(cfg, tmp_path / "s")
     assert out["env_steps"] == 32
+
+
+def test_a_design_policy_made_from_one_start_continues_from_random_starts(tmp_path):
+    """The shipped sde design policy saw one start state (walk's init reset), so its normaliser froze with a std of 0
+    in every feature; continued from MyoSuite's random starts it must read the features it never saw vary as their
+    frozen values (its mean body), not divide their jitter by the normaliser's eps into NaN designs."""
+    from coevo.rl.shipped import shipped_controllers
+
+    cfg = load("default", ["sim.num_envs=8", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
+                           "train.iterations=3", "train.design_policy.distribution=clipped", "train.init=sde",
+                           "train.design_policy.min_episodes=1", "task.random_start=true",
+                           f"design.basis={shipped_controllers()['sde'] / 'basis.npz'}"])  # fmt: skip
+    train(cfg, tmp_path / "s")
+    table = store.load(tmp_path / "s", "training")
+    assert table.design_episodes.sum() > 0  # the design policy was updated on episodes from random starts
+    assert np.isfinite(np.stack(table.design_mean)).all() and np.isfinite(np.stack(table.design_std)).all()
+    assert np.isfinite(json.loads((tmp_path / "s" / "learned_design.json").read_text())["z"]).all()

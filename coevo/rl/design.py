@@ -98,8 +98,16 @@ class DesignPolicy(nn.Module):
         return torch.maximum(self.log_std, self.min_log_std).exp()
 
     def mean(self, s0: torch.Tensor) -> torch.Tensor:
-        """(B, dim) the Gaussian's mean over u."""
-        return self.mlp(self.normalizer(s0))
+        """(B, dim) the Gaussian's mean over u.
+
+        A feature that was constant in the normaliser's batch (std 0; on walk's one reset state, every feature) is
+        read as that constant: the MLP never saw it vary, so its weights for it are untrained, and its deviation
+        divided by the normaliser's eps would drive them with values in the thousands (a design policy made from
+        ``init`` starts, continued from random ones, gave NaN designs after one update). On the batch it froze on
+        this changes nothing: there such a feature's normalised value is exactly 0 either way.
+        """
+        x = self.normalizer(s0)
+        return self.mlp(torch.where(self.normalizer._std > 0, x, torch.zeros_like(x)))
 
     def log_prob(self, s0: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """(B,) log-probability of the stored actions ``u`` (clipped: the applied latents themselves)."""
