@@ -31,7 +31,7 @@ def _timed(run: Callable[[], dict[str, Any]]) -> dict[str, float]:
     start = time.perf_counter()
     out = run()
     wall = time.perf_counter() - start
-    steps = sum(e["length"] for e in out["per_episode"])
+    steps = out["env_steps"]
     return {"env_steps_per_s": steps / wall, "env_steps": steps, "wall_s": wall, "return_mean": out["return_mean"]}
 
 

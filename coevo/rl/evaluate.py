@@ -181,6 +181,7 @@ def _summary(episodes: list[dict[str, Any]], diverged: int) -> dict[str, Any]:
         "return_mean": float(ret.mean()),
         "return_std": float(ret.std()),
         "length_mean": float(np.mean([e["length"] for e in episodes])),
+        "env_steps": int(sum(e["length"] for e in episodes)),
         "fell_fraction": float(np.mean([e["fell"] for e in episodes])),
         "diverged": diverged,
         "gait": mean_metrics(gaits) if gaits else None,
@@ -200,7 +201,7 @@ def evaluate(
     policy: EvalPolicy = "mean",
     noise_seed: int | None = None,
 ) -> dict[str, Any]:
-    """E episodes of ``controller`` on the body ``triads``: return, length, falls and gait metrics.
+    """E episodes of ``controller`` on the body ``triads``: return, length, falls, gait metrics and env steps taken.
 
     The controller acts as ``policy`` says: its mean, the excitation its noise applies on average (``expected``;
     both deterministic), or as PPO's rollouts act (``sampled``): its exploration noise drawn from torch's generator

@@ -148,9 +148,8 @@ class CandidateWorker:
 
     def _evaluate(self, triads: np.ndarray, eval_seed: int) -> dict[str, Any]:
         """The generation's evaluation episodes on the kept env, with the env steps they took."""
-        out = evaluate(self.controller, triads, self.cfg.terrain, self.episodes, eval_seed, env=self.eval_env,
-                       policy=self.cfg.sweep.eval_policy)  # fmt: skip
-        return {**out, "env_steps": int(sum(e["length"] for e in out["per_episode"]))}
+        return evaluate(self.controller, triads, self.cfg.terrain, self.episodes, eval_seed, env=self.eval_env,
+                        policy=self.cfg.sweep.eval_policy)  # fmt: skip
 
     def shared_state(self) -> Weights:
         """The controller's weights, with its Adam moments when the sweep carries them."""
