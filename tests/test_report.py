@@ -177,6 +177,15 @@ def test_the_comparison_tells_a_clear_difference_from_seed_noise():
     assert diffs.loc[("CMA-ES spectral", "fixed body"), "bootstrap_lo"] > 0
     assert not diffs.loc[("design policy", "CMA-ES direct"), "beyond_seed_noise"]
     assert not diffs.loc[("CMA-ES spectral", "CMA-ES direct"), "beyond_seed_noise"]
+    assert diffs.loc[("design policy", "CMA-ES spectral"), "paired_seeds"] == 3
+    # Paired by seed (the same evaluation starts): a small difference that every seed shows, under a shared luck of
+    # the starts as large as the returns, is told apart by the paired test and not by the unpaired one.
+    luck = [800, 1500, 2200]
+    shared = pd.DataFrame(
+        rows("train", "sde", [x + 50 for x in luck]) + rows("sweep", "sde", [luck[0], luck[1] + 8, luck[2] - 6])
+    )
+    pair = comparison.differences(shared).iloc[0]
+    assert pair.paired_p < 0.05 and pair.welch_p > 0.5 and pair.verdict == "within seed noise"
     # Steps to threshold: the first env steps at which a run's running best reaches the level.
     runs = pd.DataFrame([{"run_id": "a", "kind": "sweep", "method": "sde", "terrain": "walk", "seed": 0},
                          {"run_id": "b", "kind": "sweep", "method": "sde", "terrain": "walk", "seed": 1}])  # fmt: skip

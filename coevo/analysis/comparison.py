@@ -90,6 +90,11 @@ def differences(finals: pd.DataFrame, resamples: int = 10_000, seed: int = 0) ->
     and 97.5 percentiles of the difference of means. A difference is called *beyond seed noise* when Welch's
     two-sided p < 0.05 and the bootstrap interval excludes 0; with 3 seeds per entrant only large, consistent
     differences pass, which is the point.
+
+    ``paired_p`` is the paired t-test over the seeds both entrants ran (``paired_seeds``; NaN below 2): a final body
+    of seed S is evaluated from the same starts whatever the entrant (:func:`coevo.search.final.final`), so from
+    random starts, where the starts' luck is shared by every entrant of a seed, pairing removes it. It is reported
+    beside the verdict, which stays the unpaired one.
     """
     from scipy import stats
 
@@ -110,9 +115,13 @@ def differences(finals: pd.DataFrame, resamples: int = 10_000, seed: int = 0) ->
             lo, hi = (float(v) for v in np.percentile(boot, [2.5, 97.5]))
             beyond = bool(p < 0.05 and (lo > 0 or hi < 0))
             verdict = f"{a} {'>' if diff > 0 else '<'} {b}" if beyond else "within seed noise"
+            by_seed = [here[here["entrant_name"] == n].groupby("seed")["return_mean"].mean() for n in (a, b)]
+            both = pd.concat(by_seed, axis=1, join="inner").to_numpy(float)
+            d = both[:, 0] - both[:, 1] if len(both) else np.zeros(0)
+            paired = float(stats.ttest_rel(both[:, 0], both[:, 1]).pvalue) if len(d) > 1 and d.std() > 0 else math.nan
             rows.append({"terrain": terrain, "a": a, "b": b, "difference": diff, "bootstrap_lo": lo,
-                         "bootstrap_hi": hi, "welch_p": p, "beyond_seed_noise": beyond,
-                         "verdict": verdict})  # fmt: skip
+                         "bootstrap_hi": hi, "welch_p": p, "beyond_seed_noise": beyond, "verdict": verdict,
+                         "paired_seeds": len(d), "paired_p": paired})  # fmt: skip
     return pd.DataFrame(rows)
 
 
