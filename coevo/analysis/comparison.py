@@ -117,7 +117,7 @@ def differences(finals: pd.DataFrame, resamples: int = 10_000, seed: int = 0) ->
             verdict = f"{a} {'>' if diff > 0 else '<'} {b}" if beyond else "within seed noise"
             by_seed = [here[here["entrant_name"] == n].groupby("seed")["return_mean"].mean() for n in (a, b)]
             both = pd.concat(by_seed, axis=1, join="inner").to_numpy(float)
-            d = both[:, 0] - both[:, 1] if len(both) else np.zeros(0)
+            d = both[:, 0] - both[:, 1]
             paired = float(stats.ttest_rel(both[:, 0], both[:, 1]).pvalue) if len(d) > 1 and d.std() > 0 else math.nan
             rows.append({"terrain": terrain, "a": a, "b": b, "difference": diff, "bootstrap_lo": lo,
                          "bootstrap_hi": hi, "welch_p": p, "beyond_seed_noise": beyond, "verdict": verdict,

@@ -107,7 +107,7 @@ class DesignPolicy(nn.Module):
         this changes nothing: there such a feature's normalised value is exactly 0 either way.
         """
         x = self.normalizer(s0)
-        return self.mlp(torch.where(self.normalizer._std > 0, x, torch.zeros_like(x)))
+        return self.mlp(torch.where(self.normalizer.std > 0, x, torch.zeros_like(x)))
 
     def log_prob(self, s0: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """(B,) log-probability of the stored actions ``u`` (clipped: the applied latents themselves)."""

@@ -104,8 +104,9 @@ def final(
     cfg, weights, start_path = controller_weights(cfg, start)
     sw = dataclasses.replace(cfg.sweep, finetune_iterations=iterations, eval_episodes=episodes)
     worker = CandidateWorker(to_dict(dataclasses.replace(cfg, sweep=sw)), 0, body.space)
+    eval_seed = final_seeds(seed)
     try:
-        result = worker.evaluate_candidate(weights, body.z, final_seeds(seed), seed)
+        result = worker.evaluate_candidate(weights, body.z, eval_seed, seed)
     finally:
         worker.close()
     triads = body.space.decode(np.asarray(body.z, dtype=float)).triads  # every muscle's, whatever the space
@@ -115,7 +116,7 @@ def final(
         "entrant": label, "source": body.source, "kind": body.kind, "controller": start_path,
         "space": body.space.name, "z": np.asarray(body.z, dtype=float).tolist(),
         "sigma": triads[:, 0].tolist(), "nu": triads[:, 1].tolist(), "kappa": triads[:, 2].tolist(),
-        "finetune_iterations": iterations, "episodes": episodes, "eval_seed": final_seeds(seed),
+        "finetune_iterations": iterations, "episodes": episodes, "eval_seed": eval_seed,
         "return_before": result["return_before"],
         "return_mean": result["fitness"], "return_std": result["return_std"], "length_mean": result["length_mean"],
         "fell_fraction": result["fell_fraction"], "diverged": result["diverged"], "env_steps": result["env_steps"],
