@@ -171,6 +171,10 @@ def test_the_comparison_tells_a_clear_difference_from_seed_noise():
     assert list(bodies.index) == ["design policy", "CMA-ES spectral", "CMA-ES direct", "fixed body"]
     assert bodies.loc["design policy", "return_mean"] == pytest.approx(1500)
     assert bodies.loc["CMA-ES direct", "ci95"] > 10 * bodies.loc["design policy", "ci95"]
+    assert bodies["eval_se"].isna().all()  # rows without their episodes' spread: the evaluation noise is unknown
+    noisy = finals.assign(return_std=400.0, episodes=[64 if m == "direct" else 16 for m in finals["method"]])
+    se = comparison.final_bodies(noisy).set_index("entrant")["eval_se"]
+    assert se["CMA-ES direct"] == pytest.approx(50) and se["design policy"] == pytest.approx(100)
     diffs = comparison.differences(finals).set_index(["a", "b"])
     assert diffs.loc[("design policy", "CMA-ES spectral"), "beyond_seed_noise"]
     assert diffs.loc[("design policy", "CMA-ES spectral"), "verdict"] == "design policy > CMA-ES spectral"

@@ -1,5 +1,6 @@
 """``coevo study`` on real Ray (local, and two nodes on loopback), real MyoLeg, real rsl-rl, real Parquet."""
 
+import dataclasses
 import json
 import os
 import re
@@ -83,7 +84,9 @@ def test_the_shipped_studies_are_valid():
     assert {r.cfg.design.space for r in compare.runs if r.kind == "sweep"} == {"spectral", "direct", "fixed"}
     # The same comparison from MyoSuite's random starts: the same runs, every one on the random_starts keys.
     rs = load_study("compare_random_starts")
-    assert [r.run_id for r in rs.runs] == [r.run_id for r in compare.runs] and rs.final == compare.final
+    assert [r.run_id for r in rs.runs] == [r.run_id for r in compare.runs]
+    # From random starts the final body meets 64 different starts; from `init` its 8 episodes are one.
+    assert rs.final == dataclasses.replace(compare.final, episodes=64)
     for a, b in zip(rs.runs, compare.runs, strict=True):
         assert a.cfg.task.random_start and not b.cfg.task.random_start
         assert (a.cfg.sweep.eval_policy, a.cfg.sweep.eval_seeds) == ("expected", "fixed")

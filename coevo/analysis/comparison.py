@@ -1,7 +1,7 @@
 """A comparison of design searches: each entrant's final body, whether the differences beat seed noise, and progress.
 
 It reads a study root with a ``final:`` step (``coevo study compare``): the ``finals`` table holds every run's final
-body after the same fine-tuning from the same start controller, with 8 evaluation episodes; the runs' own tables
+body after the same fine-tuning from the same start controller, with its evaluation episodes; the runs' own tables
 (``training`` for a ``coevo train`` run, ``generations`` for a sweep) hold how each search progressed.
 
 An *entrant* is a search, named from its row: ``design policy`` (SDE's π(z | s0), a ``coevo train`` run),
@@ -65,7 +65,12 @@ def with_entrants(finals: pd.DataFrame) -> pd.DataFrame:
 
 
 def final_bodies(finals: pd.DataFrame) -> pd.DataFrame:
-    """Per terrain and entrant: the final bodies' return over seeds, mean ± 95 % (Student's t), and how they walk."""
+    """Per terrain and entrant: the final bodies' return over seeds, mean ± 95 % (Student's t), and how they walk.
+
+    ``eval_se`` is the evaluation's own noise in one seed's figure: the standard error of a mean over its episodes
+    (their sd / √episodes), averaged over seeds; NaN where the rows lack ``return_std`` or ``episodes``. Set
+    beside ``return_sd_over_seeds`` it says how much of the seeds' spread the evaluation episodes alone explain.
+    """
     finals = with_entrants(finals)
     rows = []
     for terrain in _terrains(finals["terrain"]):
@@ -73,9 +78,11 @@ def final_bodies(finals: pd.DataFrame) -> pd.DataFrame:
         for name in _order(here["entrant_name"]):
             g = here[here["entrant_name"] == name]
             mean, half = ci95(g["return_mean"])
+            se = (g["return_std"] / np.sqrt(g["episodes"])).mean() if {"return_std", "episodes"} <= set(g) else math.nan
             rows.append({
                 "terrain": terrain, "entrant": name, "seeds": len(g), "return_mean": mean, "ci95": half,
                 "return_sd_over_seeds": float(g["return_mean"].std(ddof=1)) if len(g) > 1 else math.nan,
+                "eval_se": float(se),
                 "return_before": float(g["return_before"].mean()), "length_mean": float(g["length_mean"].mean()),
                 "fell_fraction": float(g["fell_fraction"].mean()),
                 "final body return (mean ± 95 %)": f"{mean:.1f} ± {half:.1f}" if half == half else f"{mean:.1f}",

@@ -3,7 +3,7 @@
 # keyframe 2 or 3 with jittered joints (MyoSuite's reset_type "random"); a candidate's and a final body's fitness is
 # the return of the policy's expected excitation over 8 such episodes, from the same seeds in every generation, so a
 # body is scored on 8 different episodes instead of one replayed start.
-# 24 runs, 7.2 M env steps (+ the finals): about 2 hours on 2 cores. coevo study compare_random_starts
+# 24 runs, 7.2 M env steps (+ the finals, ~41 k env steps each): about 4 hours on 2 cores. coevo study compare_random_starts
 name: compare_random_starts
 base: random_starts
 set:
@@ -14,7 +14,7 @@ set:
 attempts: 2
 final:
   iterations: 30
-  episodes: 8
+  episodes: 64  # from random starts one episode's return spreads by ~600 (sd): 8 leave a noise of ~200 in a final
   controller: sde
 grids:
   - name: sde
