@@ -1,9 +1,10 @@
-# The comparison of `compare`, from MyoSuite's random starts: the same four entrants, budgets, seeds and final step,
-# on the `random_starts` config. Every episode (training, the sweeps' candidates, the final bodies) starts from
-# keyframe 2 or 3 with jittered joints (MyoSuite's reset_type "random"); a candidate's and a final body's fitness is
-# the return of the policy's expected excitation over 8 such episodes, from the same seeds in every generation, so a
-# body is scored on 8 different episodes instead of one replayed start.
-# 24 runs, 7.2 M env steps (+ the finals, ~41 k env steps each): about 4 hours on 2 cores. coevo study compare_random_starts
+# The comparison of `compare`, from MyoSuite's random starts: the same four entrants, budgets and seeds, on the
+# `random_starts` config. Every episode (training, the sweeps' candidates, the final bodies) starts from keyframe 2
+# or 3 with jittered joints (MyoSuite's reset_type "random"); a candidate's fitness is the return of the policy's
+# expected excitation over 8 such episodes, from the same seeds in every generation, and a final body's over 64
+# held-out ones (one episode's return spreads by ~600 over the starts; from `init` the 8 episodes are one).
+# 24 runs, 7.2 M env steps (+ the finals, ~40 k env steps each): 7-8 hours on 2 cores (walk's 12 took 3 h 45 min).
+# coevo study compare_random_starts
 name: compare_random_starts
 base: random_starts
 set:
@@ -14,7 +15,7 @@ set:
 attempts: 2
 final:
   iterations: 30
-  episodes: 64  # from random starts one episode's return spreads by ~600 (sd): 8 leave a noise of ~200 in a final
+  episodes: 64  # 8 leave a noise of ~200 in a final body's return (README: From random starts)
   controller: sde
 grids:
   - name: sde

@@ -3,7 +3,9 @@
 # keyframe 2 or 3 with jittered joints (MyoSuite's reset_type "random"); a candidate's and a final body's fitness is
 # the return of the policy's expected excitation over 8 such episodes, from the same seeds in every generation, so a
 # body is scored on 8 different episodes instead of one replayed start.
-# 24 runs, 7.2 M env steps (+ the finals): about 2 hours on 2 cores. coevo study compare_random_starts
+# This is the file the README's walk study ran: the shipped one with terrain [walk] and the 8 final episodes it had
+# then (the shipped file now says 64; the README's 64-episode finals are `coevo final` reruns of these runs).
+# 12 runs, 3.6 M env steps (+ the finals): 3 h 45 min here, in two sittings.
 name: compare_random_starts_walk
 base: random_starts
 set:
