@@ -476,7 +476,7 @@ def cmd_final(args: argparse.Namespace) -> None:
     from coevo.search.final import describe, final
 
     row = final(_config(args), args.source, args.out, args.iterations, args.episodes, args.seed, args.label,
-                args.controller)  # fmt: skip
+                args.controller, args.finetunes)  # fmt: skip
     _emit(args, row, describe(row))
 
 
@@ -598,6 +598,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=int, default=50, help="fine-tuning PPO iterations on the body")
     p.add_argument("--episodes", type=int, default=8, help="deterministic evaluation episodes")
     p.add_argument("--seed", type=int, default=0, help="seed of the fine-tuning and of the first episode")
+    p.add_argument("--finetunes", type=int, default=1, help="fine-tunings, each with its own seed; the row is "
+                   "their mean (default: 1)")  # fmt: skip
     p.add_argument("--label", help="the entrant's name in the finals table (default: <kind>-<method>)")
     p.add_argument("--out", default="results/final", help="folder of the finals table (a path or URI)")
 

@@ -175,6 +175,11 @@ def test_the_comparison_tells_a_clear_difference_from_seed_noise():
     noisy = finals.assign(return_std=400.0, episodes=[64 if m == "direct" else 16 for m in finals["method"]])
     se = comparison.final_bodies(noisy).set_index("entrant")["eval_se"]
     assert se["CMA-ES direct"] == pytest.approx(50) and se["design policy"] == pytest.approx(100)
+    assert bodies["finetune_se"].isna().all()  # one fine-tuning per body: its own noise is not measured
+    repeated = finals.assign(finetunes=[4 if m == "direct" else 1 for m in finals["method"]],
+                             finetune_sd=[120.0 if m == "direct" else np.nan for m in finals["method"]])  # fmt: skip
+    ft = comparison.final_bodies(repeated).set_index("entrant")["finetune_se"]
+    assert ft["CMA-ES direct"] == pytest.approx(60) and ft.drop("CMA-ES direct").isna().all()
     diffs = comparison.differences(finals).set_index(["a", "b"])
     assert diffs.loc[("design policy", "CMA-ES spectral"), "beyond_seed_noise"]
     assert diffs.loc[("design policy", "CMA-ES spectral"), "verdict"] == "design policy > CMA-ES spectral"

@@ -409,6 +409,7 @@ def test_a_final_step_on_a_mix_puts_every_body_on_every_ground(tiny_study, tmp_p
     [
         ({"iterations": -1}, "final.iterations must be an integer >= 0"),
         ({"episodes": 0}, "final.episodes must be an integer >= 1"),
+        ({"finetunes": 0}, "final.finetunes must be an integer >= 1"),
         ({"controller": "nowhere"}, "final.controller: checkpoint not found: nowhere"),
         ({"rounds": 3}, "final: unknown key 'rounds'"),
         ({"terrain": "moon"}, "final.terrain: .*unknown terrain 'moon'"),

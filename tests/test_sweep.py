@@ -18,6 +18,7 @@ from coevo.experiment import load
 from coevo.results import load as load_table
 from coevo.search import cluster
 from coevo.search.driver import sweep
+from coevo.search.final import finetune_seed
 
 TINY = [
     "sim.num_envs=4",
@@ -84,8 +85,20 @@ def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
     # 2 iterations of 2 envs x 8 steps each, plus two evaluations of 2 episodes
     assert (rows.env_steps >= 2 * 2 * 8 + 4).all() and np.isfinite(rows.return_mean).all()
     assert rows.controller.nunique() == 1 and (rows.finetune_iterations == 2).all()
-    for bad in (["nothing"], ["unmodified", "--iterations", "-1"]):  # one-line errors, exit status 2
-        assert main([*args, *bad]) == 2
+    # Several fine-tunings of one body: each its own seed, scored on the same episodes; the row is their mean, and
+    # each repeat is the single final of its seed (the first evaluation, the same for all, is measured once).
+    assert main([*args, "unmodified", "--finetunes", "2", "--label", "twice"]) == 0
+    assert main([*args, "unmodified", "--seed", str(finetune_seed(0, 1)), "--label", "alone"]) == 0
+    rows = load_table(finals, "finals").set_index("entrant")
+    once, twice, alone = rows.loc["unmodified-fixed"], rows.loc["twice"], rows.loc["alone"]
+    assert twice.finetunes == 2 and np.isnan(once.finetune_sd) and once.finetunes == 1
+    assert twice.finetune_returns.tolist() == pytest.approx([once.return_mean, alone.return_mean], abs=1e-9)
+    assert twice.return_mean == pytest.approx(np.mean(twice.finetune_returns))
+    assert twice.finetune_sd == pytest.approx(np.std(twice.finetune_returns, ddof=1))
+    assert twice.return_before == pytest.approx(once.return_before)
+    assert once.env_steps < twice.env_steps < once.env_steps + alone.env_steps
+    for bad in (["nothing"], ["unmodified", "--iterations", "-1"], ["unmodified", "--finetunes", "0"]):
+        assert main([*args, *bad]) == 2  # one-line errors, exit status 2
 
 
 def test_fixed_body_sweep_is_the_baseline_without_search(tmp_path):

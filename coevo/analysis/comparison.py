@@ -70,6 +70,8 @@ def final_bodies(finals: pd.DataFrame) -> pd.DataFrame:
     ``eval_se`` is the evaluation's own noise in one seed's figure: the standard error of a mean over its episodes
     (their sd / √episodes), averaged over seeds; NaN where the rows lack ``return_std`` or ``episodes``. Set
     beside ``return_sd_over_seeds`` it says how much of the seeds' spread the evaluation episodes alone explain.
+    ``finetune_se`` is the same for the final fine-tuning's own noise, from rows of several fine-tunings
+    (``finetune_sd`` / √``finetunes``, averaged over seeds); NaN where no row has more than one.
     """
     finals = with_entrants(finals)
     rows = []
@@ -79,10 +81,11 @@ def final_bodies(finals: pd.DataFrame) -> pd.DataFrame:
             g = here[here["entrant_name"] == name]
             mean, half = ci95(g["return_mean"])
             se = (g["return_std"] / np.sqrt(g["episodes"])).mean() if {"return_std", "episodes"} <= set(g) else math.nan
+            ft = (g["finetune_sd"] / np.sqrt(g["finetunes"])).mean() if "finetune_sd" in g else math.nan
             rows.append({
                 "terrain": terrain, "entrant": name, "seeds": len(g), "return_mean": mean, "ci95": half,
                 "return_sd_over_seeds": float(g["return_mean"].std(ddof=1)) if len(g) > 1 else math.nan,
-                "eval_se": float(se),
+                "eval_se": float(se), "finetune_se": float(ft),
                 "return_before": float(g["return_before"].mean()), "length_mean": float(g["length_mean"].mean()),
                 "fell_fraction": float(g["fell_fraction"].mean()),
                 "final body return (mean ± 95 %)": f"{mean:.1f} ± {half:.1f}" if half == half else f"{mean:.1f}",

@@ -41,6 +41,8 @@ _OUTCOME = [("return_std", _F), ("length_mean", _F), ("fell_fraction", _F), ("di
             ("wall_s", _F)]  # fmt: skip
 #: The mean return per terrain kind (NaN where none was met): training v4, candidates v3.
 _PER_TERRAIN = [(f"return_{k}", _F) for k in TERRAIN_KINDS]
+#: A final body's repeated fine-tunings (finals, version 4; one fine-tuning before it).
+_FINETUNES = [("finetunes", _I), ("finetune_returns", _LIST), ("finetune_sd", _F)]
 #: What a generation's fine-tuning and the update rule's check measured (generations, version 2).
 _UPDATE = [("finetune_gain", _F), ("accepted", pa.bool_()), ("check_incumbent", _F), ("check_candidate", _F)]
 
@@ -149,7 +151,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "finals": (
-        3,
+        4,
         _table(
             ("entrant", _S),
             ("source", _S),
@@ -165,6 +167,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("eval_seed", _I),
             ("return_before", _F),
             ("return_mean", _F),
+            *_FINETUNES,
             *_OUTCOME,
             *_GAIT,
             *_PER_TERRAIN,
@@ -205,6 +208,7 @@ ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {
     ("evaluations", 4): [("policy", _S)],
     ("finals", 2): _PER_TERRAIN,
     ("finals", 3): [("eval_seed", _I)],
+    ("finals", 4): _FINETUNES,
     ("runs", 2): [("final_body_return", _F)],
 }
 

@@ -7,6 +7,11 @@ compared on their bodies and not on the controllers their searches happened to e
 own step (:class:`~coevo.search.worker.CandidateWorker`: evaluate, fine-tune on the body, evaluate), run in this
 process with a budget of its own. One row goes to the ``finals`` table of the output folder, named for the entrant
 and seed, so a rerun replaces it.
+
+One fine-tuning is a draw: on one body, 30 iterations with another seed move its return by an sd of 50-130 (README,
+From random starts). ``finetunes`` > 1 repeats the step with other fine-tuning seeds (:func:`finetune_seed`), each
+from the same start controller and scored on the same episodes, and the row's return is their mean, with each one's
+return and their sd beside it.
 """
 
 from __future__ import annotations
@@ -70,6 +75,14 @@ def entrant(source: str, cfg: ExperimentConfig) -> Entrant:
     return Entrant(source, "train", method_name(ctl.cfg), ctl.space, ctl.default_z())
 
 
+def finetune_seed(seed: int, repeat: int) -> int:
+    """The fine-tuning seed of ``coevo final``'s ``repeat``-th fine-tuning for ``seed`` (repeat 0: ``seed`` itself).
+
+    10 000 apart, so an entrant's seeds (0, 1, 2, ...) never share a repeat's seed.
+    """
+    return seed + 10_000 * repeat
+
+
 def final(
     cfg: ExperimentConfig,
     source: str,
@@ -79,11 +92,14 @@ def final(
     seed: int = 0,
     label: str | None = None,
     controller: str | None = None,
+    finetunes: int = 1,
 ) -> dict[str, Any]:
     """Fine-tune the start controller on ``source``'s final body for ``iterations``, evaluate ``episodes``; record.
 
     ``seed`` seeds the fine-tuning; the evaluation episodes are seeded from :func:`final_seeds` (``eval_seed`` in
-    the row), starts that no sweep's fitness or check used.
+    the row), starts that no sweep's fitness or check used. ``finetunes`` fine-tunings (seeds
+    :func:`finetune_seed`), each from the start controller and scored on those episodes: the row holds their mean
+    (``return_mean``; length, falls and gait likewise), each one's return (``finetune_returns``) and their sd.
 
     ``cfg`` is the comparison's config: its terrain, ``sim``/``task``/``train`` sections and the sweep's
     fine-tuning levers (``sweep.worker_envs``, ``sweep.finetune_*``). The start controller is ``controller`` (a
@@ -94,6 +110,8 @@ def final(
         raise ConfigError(f"--iterations must be >= 0, got {iterations}")
     if episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {episodes}")
+    if finetunes < 1:
+        raise ConfigError(f"--finetunes must be >= 1, got {finetunes}")
     body = entrant(source, cfg)
     start = controller or cfg.sweep.controller
     if start is None:
@@ -105,10 +123,12 @@ def final(
     sw = dataclasses.replace(cfg.sweep, finetune_iterations=iterations, eval_episodes=episodes)
     worker = CandidateWorker(to_dict(dataclasses.replace(cfg, sweep=sw)), 0, body.space)
     eval_seed = final_seeds(seed)
-    try:
-        result = worker.evaluate_candidate(weights, body.z, eval_seed, seed)
+    try:  # the start controller on the body is the same every time: only the first measures it
+        results = [worker.evaluate_candidate(weights, body.z, eval_seed, finetune_seed(seed, r), before=r == 0)
+                   for r in range(finetunes)]  # fmt: skip
     finally:
         worker.close()
+    result = _mean_result(results)
     triads = body.space.decode(np.asarray(body.z, dtype=float)).triads  # every muscle's, whatever the space
     label = label or f"{body.kind}-{body.method}"
     row = {
@@ -116,7 +136,8 @@ def final(
         "entrant": label, "source": body.source, "kind": body.kind, "controller": start_path,
         "space": body.space.name, "z": np.asarray(body.z, dtype=float).tolist(),
         "sigma": triads[:, 0].tolist(), "nu": triads[:, 1].tolist(), "kappa": triads[:, 2].tolist(),
-        "finetune_iterations": iterations, "episodes": episodes, "eval_seed": eval_seed,
+        "finetune_iterations": iterations, "episodes": episodes, "eval_seed": eval_seed, "finetunes": finetunes,
+        "finetune_returns": [float(r["fitness"]) for r in results], "finetune_sd": result["finetune_sd"],
         "return_before": result["return_before"],
         "return_mean": result["fitness"], "return_std": result["return_std"], "length_mean": result["length_mean"],
         "fell_fraction": result["fell_fraction"], "diverged": result["diverged"], "env_steps": result["env_steps"],
@@ -129,6 +150,35 @@ def final(
     return row
 
 
+def _mean_result(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """One figure from the repeated fine-tunings: means of the outcomes, sums of the costs."""
+    if len(results) == 1:
+        return {**results[0], "finetune_sd": math.nan}
+    mean = {k: float(np.mean([r[k] for r in results])) for k in ("fitness", "return_std", "length_mean",
+                                                                  "fell_fraction")}  # fmt: skip
+    gaits = [r["gait"] or {} for r in results]
+    return {
+        **mean,
+        "return_before": results[0]["return_before"],
+        "finetune_sd": float(np.std([r["fitness"] for r in results], ddof=1)),
+        "diverged": sum(r["diverged"] for r in results),
+        "env_steps": sum(r["env_steps"] for r in results),
+        "wall_s": sum(r["wall_s"] for r in results),
+        "gait": {k: _finite_mean([g.get(k, math.nan) for g in gaits]) for k in GAIT_METRICS},
+        "per_terrain": {k: float(np.mean([r["per_terrain"][k] for r in results])) for k in results[0]["per_terrain"]},
+    }
+
+
+def _finite_mean(values: list[float]) -> float:
+    kept = [v for v in values if math.isfinite(v)]
+    return float(np.mean(kept)) if kept else math.nan
+
+
+def _repeats(row: dict[str, Any]) -> str:
+    n = row.get("finetunes", 1)
+    return "" if n == 1 else f" (mean of {n} fine-tunings, sd {row['finetune_sd']:.1f})"
+
+
 def _slug(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "-" for c in label)
 
@@ -138,7 +188,7 @@ def describe(row: dict[str, Any]) -> str:
     return (
         f"{row['entrant']} ({row['kind']}, {row['space']}) on {row['terrain']}, seed {row['seed']}: return "
         f"{row['return_before']:.1f} before -> {row['return_mean']:.1f} ± {row['return_std']:.1f} after "
-        f"{row['finetune_iterations']} fine-tuning iterations, length {row['length_mean']:.0f}, fell "
+        f"{row['finetune_iterations']} fine-tuning iterations{_repeats(row)}, length {row['length_mean']:.0f}, fell "
         f"{100 * row['fell_fraction']:.0f} %, {row['env_steps']:,} env steps\n"
         + json.dumps({k: row[k] for k in ("controller", "source")})
     )

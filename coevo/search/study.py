@@ -44,7 +44,7 @@ PLAN_FORMAT = 1
 KINDS = ("train", "sweep")
 _STUDY_KEYS = {"name", "description", "base", "set", "kind", "budget", "attempts", "parallel", "grid", "grids", "runs",
                "final"}  # fmt: skip
-_FINAL_KEYS = {"iterations", "episodes", "controller", "terrain"}
+_FINAL_KEYS = {"iterations", "episodes", "controller", "terrain", "finetunes"}
 _GRID_KEYS = {"name", "axes", "kind", "budget", "set", "prefix"}
 _ROW_KEYS = {"name", "design", "kind", "budget", "set"}
 
@@ -107,6 +107,7 @@ class FinalStep:
     episodes: int = 8
     controller: str | None = None  # a checkpoint, run folder or shipped name (None: sweep.controller, else shipped)
     terrain: str | None = None  # the ground (a terrain or a mix) every final body meets (None: each run's own)
+    finetunes: int = 1  # fine-tunings per final body, each with its own seed: the row is their mean
 
 
 def _final_step(value: Any, where: str) -> FinalStep | None:
@@ -115,7 +116,7 @@ def _final_step(value: Any, where: str) -> FinalStep | None:
     tree = _mapping(value, f"{where}: final")
     _check_keys(tree, _FINAL_KEYS, f"{where}: final")
     step = FinalStep(**tree)
-    for key, least in (("iterations", 0), ("episodes", 1)):
+    for key, least in (("iterations", 0), ("episodes", 1), ("finetunes", 1)):
         got = getattr(step, key)
         if not isinstance(got, int) or isinstance(got, bool) or got < least:
             raise ConfigError(f"{where}: final.{key} must be an integer >= {least}, got {got!r}")
@@ -438,7 +439,7 @@ def execute(
         if step.terrain is not None:  # e.g. every search's body on the same mix (a universal body's matrix)
             cfg = dataclasses.replace(cfg, terrain=step.terrain)
         row = final(cfg, str(where.local), where.parent, step.iterations, step.episodes, seed=seed,
-                    label=where.name, controller=step.controller)  # fmt: skip
+                    label=where.name, controller=step.controller, finetunes=step.finetunes)  # fmt: skip
         figures["final_body_return"] = row["return_mean"]
     return {**figures, "wall_s": time.perf_counter() - start, "node": _node()}
 

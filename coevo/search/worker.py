@@ -12,6 +12,7 @@ generation's seeds.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import socket
 import time
@@ -72,6 +73,10 @@ def load_moments(optimizer: torch.optim.Optimizer, arrays: dict[str, np.ndarray]
     optimizer.load_state_dict(sd)
 
 
+#: The figures of an evaluation not run (``evaluate_candidate(..., before=False)``).
+_NOT_MEASURED = {"return_mean": math.nan, "env_steps": 0, "diverged": 0}
+
+
 class CandidateWorker:
     """Fine-tunes the shared controller on one candidate body after another (see the module docstring)."""
 
@@ -100,10 +105,14 @@ class CandidateWorker:
         self.eval_env = MyoLegVecEnv(base.terrain, SimConfig(num_envs=self.episodes, threads=threads), base.task)
         self.controller = Controller(self.runner.alg.actor, base, self.space, None, "shared", 0)
 
-    def evaluate_candidate(self, weights: Weights, z: np.ndarray, eval_seed: int, seed: int) -> dict[str, Any]:
+    def evaluate_candidate(
+        self, weights: Weights, z: np.ndarray, eval_seed: int, seed: int, before: bool = True
+    ) -> dict[str, Any]:
         """Load the shared weights, evaluate, fine-tune on the body of ``z``, evaluate again; return the figures.
 
-        ``seed`` fixes the fine-tuning's noise and terrains, so a retried candidate repeats itself.
+        ``seed`` fixes the fine-tuning's noise and terrains, so a retried candidate repeats itself. ``before=False``
+        skips the first evaluation (``return_before`` is NaN): an evaluation leaves torch's generator as it found
+        it (a sampled one forks it), so the fine-tuning and the figures after it are the same either way.
         """
         start = time.perf_counter()
         torch.manual_seed(seed)
@@ -113,17 +122,17 @@ class CandidateWorker:
         load_numpy(alg.actor, alg.critic, weights)
         load_moments(alg.optimizer, weights.get("optimizer") if sw.finetune_optimizer == "carried" else None)
         decoded = self.space.decode(np.asarray(z, dtype=float))
-        before = self._evaluate(decoded.triads, eval_seed)
+        start_figures = self._evaluate(decoded.triads, eval_seed) if before else _NOT_MEASURED
         diverged0, steps = self.env.diverged_total, 0
         if sw.finetune_iterations:
             self.env.set_designs(decoded.triads, now=True)
             steps += self._finetune()
         after = self._evaluate(decoded.triads, eval_seed)
-        steps += before["env_steps"] + after["env_steps"]
-        diverged = self.env.diverged_total - diverged0 + before["diverged"] + after["diverged"]
+        steps += start_figures["env_steps"] + after["env_steps"]
+        diverged = self.env.diverged_total - diverged0 + start_figures["diverged"] + after["diverged"]
         return {
             "fitness": after["return_mean"],
-            "return_before": before["return_mean"],
+            "return_before": start_figures["return_mean"],
             "return_std": after["return_std"],
             "length_mean": after["length_mean"],
             "fell_fraction": after["fell_fraction"],
