@@ -151,16 +151,15 @@ def final(
 
 
 def _mean_result(results: list[dict[str, Any]]) -> dict[str, Any]:
-    """One figure from the repeated fine-tunings: means of the outcomes, sums of the costs."""
-    if len(results) == 1:
-        return {**results[0], "finetune_sd": math.nan}
+    """One figure from the repeated fine-tunings: means of the outcomes, sums of the costs (one: its own figures)."""
+    fitness = [r["fitness"] for r in results]
     mean = {k: float(np.mean([r[k] for r in results])) for k in ("fitness", "return_std", "length_mean",
                                                                   "fell_fraction")}  # fmt: skip
     gaits = [r["gait"] or {} for r in results]
     return {
         **mean,
         "return_before": results[0]["return_before"],
-        "finetune_sd": float(np.std([r["fitness"] for r in results], ddof=1)),
+        "finetune_sd": float(np.std(fitness, ddof=1)) if len(fitness) > 1 else math.nan,
         "diverged": sum(r["diverged"] for r in results),
         "env_steps": sum(r["env_steps"] for r in results),
         "wall_s": sum(r["wall_s"] for r in results),
@@ -175,7 +174,7 @@ def _finite_mean(values: list[float]) -> float:
 
 
 def _repeats(row: dict[str, Any]) -> str:
-    n = row.get("finetunes", 1)
+    n = row["finetunes"]
     return "" if n == 1 else f" (mean of {n} fine-tunings, sd {row['finetune_sd']:.1f})"
 
 
