@@ -575,6 +575,24 @@ def test_train_init_takes_a_controller_made_before_newer_network_keys(tmp_path):
     assert out["env_steps"] == 32
 
 
+def test_train_init_may_cap_the_noise_of_a_controller_made_without_a_cap(tmp_path):
+    """noise_std_max holds no weights, so a run started from the shipped sde (made uncapped, its learned std ~1.4)
+    may set it: the learned std comes over as it was and the policy's noise is read through the cap."""
+    from coevo.rl.shipped import shipped_controllers
+
+    shipped = checkpoint.read(shipped_controllers()["sde"] / "model_976.pt")["actor_state_dict"]
+    learned = next(v for k, v in shipped.items() if k.endswith("std_param"))
+    assert float(learned.mean()) > 1.0  # the premise: uncapped, the shipped noise grew past the cap used here
+    cfg = load("default", ["sim.num_envs=4", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
+                           "train.iterations=2", "train.design_policy.distribution=clipped", "train.init=sde",
+                           "train.network.noise_std_max=1.0",
+                           f"design.basis={shipped_controllers()['sde'] / 'basis.npz'}"])  # fmt: skip
+    train(cfg, tmp_path / "s")
+    table = store.load(tmp_path / "s", "training")
+    assert (table.action_std <= 1.0 + 1e-6).all()
+    assert table.action_std.iloc[0] == pytest.approx(1.0, abs=0.02)  # every learned std (1.10-1.57), capped
+
+
 def test_a_design_policy_made_from_one_start_continues_from_random_starts(tmp_path):
     """The shipped sde design policy saw one start state (walk's init reset), so its normaliser froze with a std of 0
     in every feature; continued from MyoSuite's random starts it must read the features it never saw vary as their

@@ -430,6 +430,11 @@ def train(
     return result
 
 
+#: ``train.network`` keys a run started from a checkpoint (``train.init``) may set otherwise: they hold no weights
+#: and only act when the policy is read (the cap clamps the learned std, which itself comes over unchanged).
+RUNTIME_NETWORK_KEYS = ("noise_std_max",)
+
+
 def start_from(runner: Runner, source: str, meta: dict[str, Any]) -> str:
     """Load ``source``'s controller (``train.init``) into a new run's ``runner``; returns the checkpoint's path.
 
@@ -437,7 +442,7 @@ def start_from(runner: Runner, source: str, meta: dict[str, Any]) -> str:
     buffer, and the learning rate where the schedule is adaptive (a fixed one is this run's). What counts the run
     does not: iteration, env steps and wall time start at 0, and the RNG states stay the new run's own, so its seed
     still decides its noise. The checkpoint must be made for this run's observation layout, design space and
-    basis, with the same networks and design policy.
+    basis, with the same networks (but for :data:`RUNTIME_NETWORK_KEYS`) and design policy.
     """
     from coevo.rl.algorithm import _rng_state, _set_rng_state
     from coevo.rl.shipped import resolve_controller
@@ -449,8 +454,9 @@ def start_from(runner: Runner, source: str, meta: dict[str, Any]) -> str:
     theirs, ours = plain  # tuples and lists alike
     for key, fields in (("network", None), ("design_policy", ("distribution", "hidden"))):
         a, b = theirs.get(key, {}), ours[key]
-        if fields is not None:
-            a, b = {f: a.get(f) for f in fields}, {f: b[f] for f in fields}
+        if fields is None:  # every network key but the ones that only act at run time
+            fields = [f for f in b if f not in RUNTIME_NETWORK_KEYS]
+        a, b = {f: a.get(f) for f in fields}, {f: b[f] for f in fields}
         if a != b:
             diff = next(f for f in b if a.get(f) != b[f])
             raise ConfigError(
