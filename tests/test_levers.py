@@ -15,6 +15,7 @@ from test_train import TINY as TRAIN_TINY
 
 from coevo.cli import main
 from coevo.experiment import load
+from coevo.results import store
 from coevo.rl import checkpoint
 from coevo.rl.evaluate import evaluate, load_controller
 from coevo.rl.exploration import (
@@ -456,6 +457,21 @@ def test_shipped_controllers_load_by_name_with_their_own_basis(name, capsys, tmp
     # The evaluation is recorded in the user's results, never inside the package.
     assert sorted(shipped_controllers()[name].rglob("*")) == package_files
     assert len(list((tmp_path / "results" / "shipped" / name / "evaluations").glob("*.parquet"))) == 1
+
+
+def test_a_final_from_a_shipped_controller_records_it_by_name(tmp_path):
+    """The finals table names a shipped start controller as --controller takes it, not by this install's path."""
+    from coevo.rl.shipped import controller_name, shipped_controllers
+
+    assert main(["final", "unmodified", "--controller", "fixed", "--iterations", "1", "--episodes", "1",
+                 "--out", str(tmp_path / "f"), "--set", "sweep.worker_envs=2", "--set", "train.steps_per_env=8",
+                 "--set", "task.max_episode_steps=20", "--config", "fixed"]) == 0  # fmt: skip
+    assert store.load(tmp_path / "f", "finals").controller.tolist() == ["fixed"]
+    # Any other checkpoint keeps its path, as given.
+    copy = tmp_path / "mine" / "model_976.pt"
+    copy.parent.mkdir()
+    copy.write_bytes((shipped_controllers()["fixed"] / "model_976.pt").read_bytes())
+    assert controller_name(copy) == str(copy)
 
 
 def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():

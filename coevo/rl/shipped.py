@@ -46,6 +46,17 @@ def resolve_controller(name_or_path: str | Path) -> Path:
     raise checkpoint.CheckpointError(f"checkpoint not found: {name_or_path} (shipped controllers: {names})")
 
 
+def controller_name(checkpoint_path: str | Path) -> str:
+    """A checkpoint as a results table records it: a shipped controller by its name, any other by its path as given.
+
+    The name is what ``--controller`` takes and the same on every install; the package's path is one machine's.
+    """
+    path = Path(checkpoint_path)
+    if path.resolve().parent.parent == models_dir().resolve() and path.parent.name in shipped_controllers():
+        return path.parent.name
+    return str(checkpoint_path)
+
+
 def run_folder(checkpoint_path: str | Path, root: str | Path = "results") -> Path:
     """Where a checkpoint's own rows (``coevo eval``'s evaluations) go: its run folder.
 

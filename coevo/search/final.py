@@ -29,7 +29,7 @@ from coevo.experiment import ExperimentConfig, method_name, upgrade_stored
 from coevo.location import Location
 from coevo.morphology.spaces import DesignConfig, DesignSpace, latent_from_file
 from coevo.results.store import write_part
-from coevo.rl.shipped import fitting_controller
+from coevo.rl.shipped import controller_name, fitting_controller
 from coevo.rl.train import code_version, config_hash, design_space, run_meta, with_run_basis
 from coevo.search.driver import STATE, controller_weights, final_seeds
 from coevo.search.worker import CandidateWorker
@@ -133,7 +133,7 @@ def final(
     label = label or f"{body.kind}-{body.method}"
     row = {
         "experiment": "final", "run_id": label, "method": body.method, "terrain": cfg.terrain, "seed": seed,
-        "entrant": label, "source": body.source, "kind": body.kind, "controller": start_path,
+        "entrant": label, "source": body.source, "kind": body.kind, "controller": controller_name(start_path),
         "space": body.space.name, "z": np.asarray(body.z, dtype=float).tolist(),
         "sigma": triads[:, 0].tolist(), "nu": triads[:, 1].tolist(), "kappa": triads[:, 2].tolist(),
         "finetune_iterations": iterations, "episodes": episodes, "eval_seed": eval_seed, "finetunes": finetunes,
