@@ -46,15 +46,18 @@ def resolve_controller(name_or_path: str | Path) -> Path:
     raise checkpoint.CheckpointError(f"checkpoint not found: {name_or_path} (shipped controllers: {names})")
 
 
+def shipped_name(checkpoint_path: str | Path) -> str | None:
+    """The name of the shipped controller a checkpoint file belongs to (``sde``), or None for any other checkpoint."""
+    folder = Path(checkpoint_path).resolve().parent
+    return folder.name if folder.parent == models_dir().resolve() else None
+
+
 def controller_name(checkpoint_path: str | Path) -> str:
     """A checkpoint as a results table records it: a shipped controller by its name, any other by its path as given.
 
     The name is what ``--controller`` takes and the same on every install; the package's path is one machine's.
     """
-    path = Path(checkpoint_path)
-    if path.resolve().parent.parent == models_dir().resolve() and path.parent.name in shipped_controllers():
-        return path.parent.name
-    return str(checkpoint_path)
+    return shipped_name(checkpoint_path) or str(checkpoint_path)
 
 
 def run_folder(checkpoint_path: str | Path, root: str | Path = "results") -> Path:
@@ -63,10 +66,8 @@ def run_folder(checkpoint_path: str | Path, root: str | Path = "results") -> Pat
     For a shipped controller that is ``<root>/shipped/<name>/``, never the package (it may be read-only, and it is
     not the user's results).
     """
-    folder = Path(checkpoint_path).resolve().parent
-    if folder.parent == models_dir().resolve():
-        return Path(root) / "shipped" / folder.name
-    return Path(checkpoint_path).parent
+    name = shipped_name(checkpoint_path)
+    return Path(root) / "shipped" / name if name else Path(checkpoint_path).parent
 
 
 def own_basis(folder: str | Path) -> Path | None:
