@@ -19,7 +19,7 @@ import numpy as np
 from coevo import __version__
 from coevo.config import ConfigError, to_dict, write_config
 from coevo.errors import InputError
-from coevo.experiment import DETERMINISTIC_POLICIES, POLICIES, ExperimentConfig, load
+from coevo.experiment import DETERMINISTIC_POLICIES, POLICIES, SWEEP_BODIES, ExperimentConfig, load
 
 
 def _config(args: argparse.Namespace) -> ExperimentConfig:
@@ -476,7 +476,7 @@ def cmd_final(args: argparse.Namespace) -> None:
     from coevo.search.final import describe, final
 
     row = final(_config(args), args.source, args.out, args.iterations, args.episodes, args.seed, args.label,
-                args.controller, args.finetunes)  # fmt: skip
+                args.controller, args.finetunes, args.body)  # fmt: skip
     _emit(args, row, describe(row))
 
 
@@ -600,7 +600,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the fine-tuning and of the first episode")
     p.add_argument("--finetunes", type=int, default=1, help="fine-tunings, each with its own seed; the row is "
                    "their mean (default: 1)")  # fmt: skip
-    p.add_argument("--label", help="the entrant's name in the finals table (default: <kind>-<method>)")
+    p.add_argument(
+        "--body",
+        choices=SWEEP_BODIES,
+        default="mean",
+        help="a sweep's final body: CMA-ES's mean after its last generation (mean_design.json, the default) or the "
+        "highest fitness it saw (best_design.json)",
+    )
+    p.add_argument("--label", help="the entrant's name in the finals table (default: <kind>-<method>[-best])")
     p.add_argument("--out", default="results/final", help="folder of the finals table (a path or URI)")
 
     p = add("study", cmd_study, "a grid of training runs and sweeps (a study file) as Ray tasks, resumable")

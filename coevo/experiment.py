@@ -197,6 +197,9 @@ EvalPolicy = Literal["mean", "sampled", "expected"]
 POLICIES: tuple[str, ...] = get_args(EvalPolicy)
 #: The policies that act without noise: what MyoSuite's own env and a rendered rollout run.
 DETERMINISTIC_POLICIES: tuple[str, ...] = ("mean", "expected")
+#: A sweep's final body (``coevo final --body``, a study's ``final.body``): the highest fitness it saw
+#: (``best_design.json``) or CMA-ES's distribution mean after its last generation (``mean_design.json``).
+SWEEP_BODIES: tuple[str, ...] = ("best", "mean")
 
 
 @dataclass(frozen=True)

@@ -354,7 +354,7 @@ def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny
     for run_id, row in runs.iterrows():
         assert row.final_body_return == pytest.approx(finals.loc[run_id, "return_mean"])
     assert finals.loc["cma-sde-seed0", "z"].tolist() == pytest.approx(
-        json.loads((root / "cma-sde-seed0" / "best_design.json").read_text())["z"]
+        json.loads((root / "cma-sde-seed0" / "mean_design.json").read_text())["z"]  # the default final body
     )
     # The design policy's run continued the controller: its own iteration count, the controller's weights to start.
     assert load_table(root / "sde-seed0", "training").iteration.tolist() == [0, 1]
@@ -410,6 +410,7 @@ def test_a_final_step_on_a_mix_puts_every_body_on_every_ground(tiny_study, tmp_p
         ({"iterations": -1}, "final.iterations must be an integer >= 0"),
         ({"episodes": 0}, "final.episodes must be an integer >= 1"),
         ({"finetunes": 0}, "final.finetunes must be an integer >= 1"),
+        ({"body": "luckiest"}, "final.body must be one of best, mean, got 'luckiest'"),
         ({"controller": "nowhere"}, "final.controller: checkpoint not found: nowhere"),
         ({"rounds": 3}, "final: unknown key 'rounds'"),
         ({"terrain": "moon"}, "final.terrain: .*unknown terrain 'moon'"),

@@ -62,11 +62,15 @@ def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
     assert gens.env_steps.is_monotonic_increasing and (gens.sigma > 0).all()
     best = json.loads((run / "best_design.json").read_text())
     assert best["fitness"] == pytest.approx(cand.fitness.max())
+    mean = json.loads((run / "mean_design.json").read_text())  # CMA-ES's mean after the last generation
+    assert mean["generation"] == 1 and mean["z"] == pytest.approx(gens.mean_z.iloc[-1])  # inside the box here
+    assert mean["sigma"] == pytest.approx(gens.sigma.iloc[-1])
     # The best design is a file the rest of coevo reads: eval (with the pretrained controller) and a sweep's start.
     assert main(["eval", str(run / "controller"), "--design", str(run / "best_design.json"), "--episodes", "1"]) == 0
-    # The sweep's own shared controller after its last generation is a checkpoint too (the newest only).
-    assert [p.name for p in (run / "shared").iterdir()] == ["model_2.pt"]
-    assert main(["eval", str(run / "shared"), "--design", str(run / "best_design.json"), "--episodes", "1"]) == 0
+    # The sweep's own shared controller after its last generation is a checkpoint too (the newest only), with its basis.
+    assert sorted(p.name for p in (run / "shared").iterdir()) == ["basis.npz", "model_2.pt"]
+    for design in ("best_design.json", "mean_design.json"):
+        assert main(["eval", str(run / "shared"), "--design", str(run / design), "--episodes", "1"]) == 0
     rollout = ["rollout", "--design", str(run / "best_design.json"), "--steps", "3", "--set", "sim.num_envs=1"]
     assert main([*rollout, "--set", f"design.basis={small_basis_file}"]) == 0
     assert sweep(tiny(small_basis_file, f"sweep.start={run / 'best_design.json'}", "sweep.generations=1",
@@ -80,7 +84,8 @@ def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
         assert main([*args, source]) == 0
     rows = load_table(finals, "finals").set_index("kind")
     assert sorted(rows.index) == ["sweep", "train", "unmodified"]
-    assert rows.loc["sweep", "z"].tolist() == pytest.approx(json.loads((run / "best_design.json").read_text())["z"])
+    assert rows.loc["sweep", "z"].tolist() == pytest.approx(json.loads((run / "mean_design.json").read_text())["z"])
+    assert rows.loc["sweep", "body"] == "mean" and rows.loc["unmodified", "body"] == ""
     assert not len(rows.loc["unmodified", "z"]) and rows.loc["unmodified", "method"] == "fixed"
     # 2 iterations of 2 envs x 8 steps each, plus two evaluations of 2 episodes
     assert (rows.env_steps >= 2 * 2 * 8 + 4).all() and np.isfinite(rows.return_mean).all()
@@ -99,6 +104,44 @@ def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
     assert once.env_steps < twice.env_steps < once.env_steps + alone.env_steps
     for bad in (["nothing"], ["unmodified", "--iterations", "-1"], ["unmodified", "--finetunes", "0"]):
         assert main([*args, *bad]) == 2  # one-line errors, exit status 2
+    with pytest.raises(SystemExit, match="2"):  # argparse's own one-line error
+        main([*args, str(run), "--body", "luckiest"])
+
+
+def test_a_sweep_and_a_final_make_a_missing_basis_and_a_final_takes_the_mean_body(tmp_path, capsys):
+    """A shipped config sweeps on a fresh clone: the basis it names is made (the shipped controllers' file).
+
+    And ``coevo final --body mean`` fine-tunes CMA-ES's mean after the last generation instead of the best body.
+    """
+    from coevo.rl.shipped import shipped_controllers
+
+    shipped = (shipped_controllers()["sde"] / "basis.npz").read_bytes()
+    basis, run = tmp_path / "fresh" / "basis.npz", tmp_path / "sweep"
+    sweep(tiny(basis, "sweep.generations=1", "sweep.population=4", "sweep.pretrain_iterations=1"), run,
+          stream=sys.stderr)  # fmt: skip
+    assert basis.read_bytes() == shipped and (run / "basis.npz").read_bytes() == shipped
+    assert "copying the shipped controllers' basis" in capsys.readouterr().err
+    other, finals = tmp_path / "other" / "basis.npz", tmp_path / "finals"  # coevo final's config names another
+    args = ["final", "--out", str(finals), "--controller", str(run / "controller"), "--iterations", "1",
+            "--episodes", "1", *[f"--set={s}" for s in [*TINY, f"design.basis={other}"]]]  # fmt: skip
+    assert main([*args, str(run)]) == 0  # the default body: CMA-ES's mean
+    assert other.read_bytes() == shipped
+    mean, best = (json.loads((run / f"{b}_design.json").read_text())["z"] for b in ("mean", "best"))
+    _, cand = keys(run)
+    assert all(z != pytest.approx(mean) for z in cand.z.map(list))  # 2 of 4 recombined: no candidate's body
+    (run / "mean_design.json").unlink()  # a sweep made before the file was written: the mean in its state
+    assert main([*args, str(run), "--label", "from-state"]) == 0
+    assert main([*args, str(run), "--body", "best"]) == 0
+    rows = load_table(finals, "finals").set_index("entrant")
+    assert rows.body.to_dict() == {"sweep-sde": "mean", "from-state": "mean", "sweep-sde-best": "best"}
+    assert rows.z["sweep-sde"].tolist() == pytest.approx(mean) == rows.z["from-state"].tolist()
+    assert rows.z["sweep-sde-best"].tolist() == pytest.approx(best)
+    (run / "sweep_state.pt").rename(tmp_path / "state.pt")  # a folder copied without its state: no mean body
+    assert main([*args, str(run), "--label", "stateless"]) == 2
+    assert "neither mean_design.json nor sweep_state.pt" in capsys.readouterr().err
+    basis.unlink()  # the configured path means nothing now: the sweep's shared controller carries the sweep's copy
+    assert (run / "shared" / "basis.npz").read_bytes() == shipped
+    assert main(["eval", str(run / "shared"), "--design", str(run / "best_design.json"), "--episodes", "1"]) == 0
 
 
 def test_fixed_body_sweep_is_the_baseline_without_search(tmp_path):

@@ -151,11 +151,12 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "finals": (
-        4,
+        5,
         _table(
             ("entrant", _S),
             ("source", _S),
             ("kind", _S),
+            ("body", _S),
             ("controller", _S),
             ("space", _S),
             ("z", _LIST),
@@ -209,6 +210,7 @@ ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {
     ("finals", 2): _PER_TERRAIN,
     ("finals", 3): [("eval_seed", _I)],
     ("finals", 4): _FINETUNES,
+    ("finals", 5): [("body", _S)],
     ("runs", 2): [("final_body_return", _F)],
 }
 

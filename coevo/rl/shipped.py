@@ -71,7 +71,7 @@ def run_folder(checkpoint_path: str | Path, root: str | Path = "results") -> Pat
 
 
 def own_basis(folder: str | Path) -> Path | None:
-    """The basis a checkpoint folder carries beside its checkpoints (a shipped controller's), if any."""
+    """The basis a checkpoint folder carries beside its checkpoints (a shipped controller's, a sweep's), if any."""
     path = Path(folder)
     path = path if path.is_dir() else path.parent
     return path / "basis.npz" if (path / "basis.npz").is_file() else None

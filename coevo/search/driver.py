@@ -41,9 +41,11 @@ from coevo.rl import checkpoint
 from coevo.rl.evaluate import build_models
 from coevo.rl.shipped import fitting_controller
 from coevo.rl.train import (
+    BASIS,
     code_version,
     config_hash,
     design_space,
+    ensure_basis,
     keep_basis,
     run_meta,
     stamped_run_dir,
@@ -57,6 +59,7 @@ from coevo.sim.gait import METRICS as GAIT_METRICS
 from coevo.sim.terrain import KINDS as TERRAIN_KINDS
 
 STATE = "sweep_state.pt"
+MEAN_DESIGN = "mean_design.json"  # CMA-ES's mean after the last generation (mean_design)
 STATE_FORMAT = 1
 
 
@@ -194,8 +197,9 @@ def _save_state(run_dir: Location, state: _State) -> None:
 def save_shared(run_dir: Location, meta: dict[str, Any], weights: Weights, generation: int) -> Location:
     """The shared controller as a checkpoint ``coevo eval`` and ``coevo render`` load: ``<sweep>/shared/model_<g>.pt``.
 
-    It carries no design policy (the sweep's designs are CMA-ES's: pair it with ``best_design.json``); only the
-    newest is kept.
+    It carries no design policy (the sweep's designs are CMA-ES's: pair it with ``mean_design.json`` or
+    ``best_design.json``); only the newest is kept. Like a shipped controller's folder it carries its basis, so it is
+    read in the sweep's space wherever the configured basis path points now.
     """
     blob = {
         "actor_state_dict": to_tensors(weights["actor"]),
@@ -208,10 +212,13 @@ def save_shared(run_dir: Location, meta: dict[str, Any], weights: Weights, gener
     for old in folder.files("model_*.pt"):
         if old.path != path.path:
             old.delete()
+    if (run_dir / BASIS).is_file() and not (folder / BASIS).is_file():
+        (folder / BASIS).write_bytes((run_dir / BASIS).read_bytes())
     return path
 
 
-def _load_state(run_dir: Location) -> _State:
+def load_state(run_dir: Location) -> _State:
+    """The sweep state of ``run_dir`` (``sweep_state.pt``), checked: a one-line error names what is wrong."""
     path = run_dir / STATE
     if not path.is_file():
         raise InputError(f"--resume {run_dir}: no {STATE} (no generation completed yet, or not a sweep folder)")
@@ -277,6 +284,7 @@ def sweep(
 
     run_dir = Location.of(run_dir)
     stored_cfg, cfg = cfg, with_run_basis(cfg, run_dir)
+    ensure_basis(cfg, stream)  # as coevo train does: a shipped config sweeps on a fresh clone
     space = design_space(cfg)
     method = method_name(cfg)
     if not resume and (run_dir / STATE).exists():
@@ -284,7 +292,7 @@ def sweep(
             f"{run_dir} already holds a sweep; continue it with --resume {run_dir} or choose another --out"
         )
     # A sweep stopped before its first generation completed resumes from the start (its partial rows are replaced).
-    state = _load_state(run_dir) if resume and (run_dir / STATE).exists() else None
+    state = load_state(run_dir) if resume and (run_dir / STATE).exists() else None
     if resume and state is None and not (run_dir / "config.yaml").is_file():
         raise InputError(f"--resume {run_dir}: not a sweep folder (no {STATE}, no config.yaml)")
     run_dir.mkdir()
@@ -368,6 +376,8 @@ def sweep(
             write_part(run_dir, "generations", f"gen-{g:05d}", [gen_row])
             if state.best is not None:
                 (run_dir / "best_design.json").write_text(json.dumps(state.best, indent=1) + "\n")
+            if state.es is not None:
+                (run_dir / MEAN_DESIGN).write_text(json.dumps(mean_design(space, state.es, g), indent=1) + "\n")
             state.generation = g + 1
             _save_state(run_dir, state)
             save_shared(run_dir, meta, state.weights, state.generation)
@@ -495,6 +505,17 @@ def _total_generations(cfg: ExperimentConfig, state: _State) -> int:
     if sw.env_steps is None or state.generation == 0:
         return sw.generations
     return max(state.generation, math.ceil(sw.env_steps / (state.env_steps / state.generation)))
+
+
+def mean_design(space: DesignSpace, es: Any, generation: int) -> dict[str, Any]:
+    """CMA-ES's search distribution mean after ``generation`` (``mean_design.json``), inside the box.
+
+    cma's ``result.xfavorite``, the mean in the bounded ("phenotype") space, which cma's documentation calls the
+    current best estimate of the optimum. Under a noisy fitness it is the sweep's product to prefer: the highest
+    fitness seen (``best_design.json``) is partly the luckiest evaluation.
+    """
+    return {**space.summary(np.asarray(es.result.xfavorite, dtype=float)), "generation": generation,
+            "sigma": float(es.sigma)}  # fmt: skip
 
 
 def _best_design(space: DesignSpace, z: np.ndarray, fitness: float, generation: int, index: int) -> dict[str, Any]:

@@ -1,6 +1,7 @@
 """``coevo final``: the last step of a comparison of design searches, the same for every entrant.
 
-An entrant is whatever found a body: a sweep (its best design), a ``coevo train`` run or checkpoint (its design
+An entrant is whatever found a body: a sweep (CMA-ES's mean after its last generation, or with ``body="best"`` the
+highest fitness it saw), a ``coevo train`` run or checkpoint (its design
 policy's mean), a design JSON, or ``unmodified`` (the fixed body, no search). Its final body gets the same fresh
 fine-tuning budget from the same start controller, then deterministic evaluation episodes, so entrants are
 compared on their bodies and not on the controllers their searches happened to end with. It is the sweep worker's
@@ -25,13 +26,13 @@ from typing import Any
 import numpy as np
 
 from coevo.config import ConfigError, load_config, to_dict
-from coevo.experiment import ExperimentConfig, method_name, upgrade_stored
+from coevo.experiment import SWEEP_BODIES, ExperimentConfig, method_name, upgrade_stored
 from coevo.location import Location
 from coevo.morphology.spaces import DesignConfig, DesignSpace, latent_from_file
 from coevo.results.store import write_part
 from coevo.rl.shipped import controller_name, fitting_controller
-from coevo.rl.train import code_version, config_hash, design_space, run_meta, with_run_basis
-from coevo.search.driver import STATE, controller_weights, final_seeds
+from coevo.rl.train import code_version, config_hash, design_space, ensure_basis, run_meta, with_run_basis
+from coevo.search.driver import MEAN_DESIGN, STATE, controller_weights, final_seeds, load_state, mean_design
 from coevo.search.worker import CandidateWorker
 from coevo.sim.gait import METRICS as GAIT_METRICS
 from coevo.sim.terrain import KINDS as TERRAIN_KINDS
@@ -48,10 +49,19 @@ class Entrant:
     method: str
     space: DesignSpace
     z: np.ndarray
+    body: str = ""  # a sweep's: best | mean (SWEEP_BODIES)
 
 
-def entrant(source: str, cfg: ExperimentConfig) -> Entrant:
-    """The final body ``source`` names (see the module docstring); a design JSON is read in ``cfg``'s space."""
+def entrant(source: str, cfg: ExperimentConfig, body: str = "mean") -> Entrant:
+    """The final body ``source`` names (see the module docstring); a design JSON is read in ``cfg``'s space.
+
+    ``body`` picks a sweep's: ``mean`` (``mean_design.json``; for a sweep made before that file was written, the
+    mean in its ``sweep_state.pt``) or ``best`` (``best_design.json``). The mean is the default: on unseen starts
+    the same final controller scored 96 more on it than on the best body (README, The sweep's product). Other
+    sources name one body each.
+    """
+    if body not in SWEEP_BODIES:
+        raise ConfigError(f"body must be one of {', '.join(SWEEP_BODIES)}, got {body!r}")
     from coevo.rl.evaluate import load_controller
 
     if source == UNMODIFIED:
@@ -63,7 +73,17 @@ def entrant(source: str, cfg: ExperimentConfig) -> Entrant:
             raise ConfigError(f"{source}: a sweep without best_design.json (no generation completed)")
         stored = load_config(ExperimentConfig, path / "config.yaml", migrate=upgrade_stored)
         space = design_space(with_run_basis(stored, Location.of(path)))
-        return Entrant(source, "sweep", method_name(stored), space, latent_from_file(path / "best_design.json", space))
+        if body == "best" or space.dim == 0:  # the fixed body's sweep has one body
+            z = latent_from_file(path / "best_design.json", space)
+        elif (path / MEAN_DESIGN).exists():
+            z = latent_from_file(path / MEAN_DESIGN, space)
+        elif not (path / STATE).exists():  # e.g. a sweep folder copied without its state
+            raise ConfigError(f"{source}: a sweep with neither {MEAN_DESIGN} nor {STATE} names no mean body "
+                              "(--body best takes best_design.json)")  # fmt: skip
+        else:
+            state = load_state(Location.of(path))
+            z = np.asarray(mean_design(space, state.es, state.generation - 1)["z"])
+        return Entrant(source, "sweep", method_name(stored), space, z, body)
     if path.suffix == ".json":
         if not path.is_file():
             raise ConfigError(f"design file not found: {source}")
@@ -93,6 +113,7 @@ def final(
     label: str | None = None,
     controller: str | None = None,
     finetunes: int = 1,
+    body: str = "mean",
 ) -> dict[str, Any]:
     """Fine-tune the start controller on ``source``'s final body for ``iterations``, evaluate ``episodes``; record.
 
@@ -101,10 +122,11 @@ def final(
     :func:`finetune_seed`), each from the start controller and scored on those episodes: the row holds their mean
     (``return_mean``; length, falls and gait likewise), each one's return (``finetune_returns``) and their sd.
 
-    ``cfg`` is the comparison's config: its terrain, ``sim``/``task``/``train`` sections and the sweep's
-    fine-tuning levers (``sweep.worker_envs``, ``sweep.finetune_*``). The start controller is ``controller`` (a
-    checkpoint, run folder or shipped name), else ``sweep.controller``, else the shipped controller that fits
-    ``cfg``. Returns the row written to ``<out>/finals/``.
+    ``body`` picks a sweep's final body (:func:`entrant`). ``cfg`` is the comparison's config: its terrain,
+    ``sim``/``task``/``train`` sections and the sweep's fine-tuning levers (``sweep.worker_envs``,
+    ``sweep.finetune_*``). The start controller is ``controller`` (a checkpoint, run folder or shipped name), else
+    ``sweep.controller``, else the shipped controller that fits ``cfg``. Returns the row written to
+    ``<out>/finals/``.
     """
     if iterations < 0:
         raise ConfigError(f"--iterations must be >= 0, got {iterations}")
@@ -112,7 +134,8 @@ def final(
         raise ConfigError(f"--episodes must be >= 1, got {episodes}")
     if finetunes < 1:
         raise ConfigError(f"--finetunes must be >= 1, got {finetunes}")
-    body = entrant(source, cfg)
+    ensure_basis(cfg)  # the comparison's config names the space the start controller must fit
+    entry = entrant(source, cfg, body)
     start = controller or cfg.sweep.controller
     if start is None:
         shipped = fitting_controller(run_meta(cfg, design_space(cfg)))
@@ -121,20 +144,21 @@ def final(
         start = str(shipped)
     cfg, weights, start_path = controller_weights(cfg, start)
     sw = dataclasses.replace(cfg.sweep, finetune_iterations=iterations, eval_episodes=episodes)
-    worker = CandidateWorker(to_dict(dataclasses.replace(cfg, sweep=sw)), 0, body.space)
+    worker = CandidateWorker(to_dict(dataclasses.replace(cfg, sweep=sw)), 0, entry.space)
     eval_seed = final_seeds(seed)
     try:  # the start controller on the body is the same every time: only the first measures it
-        results = [worker.evaluate_candidate(weights, body.z, eval_seed, finetune_seed(seed, r), before=r == 0)
+        results = [worker.evaluate_candidate(weights, entry.z, eval_seed, finetune_seed(seed, r), before=r == 0)
                    for r in range(finetunes)]  # fmt: skip
     finally:
         worker.close()
     result = _mean_result(results)
-    triads = body.space.decode(np.asarray(body.z, dtype=float)).triads  # every muscle's, whatever the space
-    label = label or f"{body.kind}-{body.method}"
+    triads = entry.space.decode(np.asarray(entry.z, dtype=float)).triads  # every muscle's, whatever the space
+    label = label or f"{entry.kind}-{entry.method}" + ("-best" if entry.body == "best" else "")
     row = {
-        "experiment": "final", "run_id": label, "method": body.method, "terrain": cfg.terrain, "seed": seed,
-        "entrant": label, "source": body.source, "kind": body.kind, "controller": controller_name(start_path),
-        "space": body.space.name, "z": np.asarray(body.z, dtype=float).tolist(),
+        "experiment": "final", "run_id": label, "method": entry.method, "terrain": cfg.terrain, "seed": seed,
+        "entrant": label, "source": entry.source, "kind": entry.kind, "body": entry.body,
+        "controller": controller_name(start_path), "space": entry.space.name,
+        "z": np.asarray(entry.z, dtype=float).tolist(),
         "sigma": triads[:, 0].tolist(), "nu": triads[:, 1].tolist(), "kappa": triads[:, 2].tolist(),
         "finetune_iterations": iterations, "episodes": episodes, "eval_seed": eval_seed, "finetunes": finetunes,
         "finetune_returns": [float(r["fitness"]) for r in results], "finetune_sd": result["finetune_sd"],
@@ -182,10 +206,14 @@ def _slug(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "-" for c in label)
 
 
+def _body(row: dict[str, Any]) -> str:
+    return f", {row['body']} body" if row["body"] else ""
+
+
 def describe(row: dict[str, Any]) -> str:
     """The row as the CLI prints it."""
     return (
-        f"{row['entrant']} ({row['kind']}, {row['space']}) on {row['terrain']}, seed {row['seed']}: return "
+        f"{row['entrant']} ({row['kind']}{_body(row)}, {row['space']}) on {row['terrain']}, seed {row['seed']}: return "
         f"{row['return_before']:.1f} before -> {row['return_mean']:.1f} ± {row['return_std']:.1f} after "
         f"{row['finetune_iterations']} fine-tuning iterations{_repeats(row)}, length {row['length_mean']:.0f}, fell "
         f"{100 * row['fell_fraction']:.0f} %, {row['env_steps']:,} env steps\n"

@@ -33,7 +33,7 @@ import yaml
 
 from coevo.config import ConfigError, from_dict, to_dict
 from coevo.errors import InputError
-from coevo.experiment import ExperimentConfig, changes, load, method_name, resolve_config
+from coevo.experiment import SWEEP_BODIES, ExperimentConfig, changes, load, method_name, resolve_config
 from coevo.location import Location, is_uri
 from coevo.results.store import load as load_table
 from coevo.results.store import write_part
@@ -44,7 +44,7 @@ PLAN_FORMAT = 1
 KINDS = ("train", "sweep")
 _STUDY_KEYS = {"name", "description", "base", "set", "kind", "budget", "attempts", "parallel", "grid", "grids", "runs",
                "final"}  # fmt: skip
-_FINAL_KEYS = {"iterations", "episodes", "controller", "terrain", "finetunes"}
+_FINAL_KEYS = {"iterations", "episodes", "controller", "terrain", "finetunes", "body"}
 _GRID_KEYS = {"name", "axes", "kind", "budget", "set", "prefix"}
 _ROW_KEYS = {"name", "design", "kind", "budget", "set"}
 
@@ -108,6 +108,7 @@ class FinalStep:
     controller: str | None = None  # a checkpoint, run folder or shipped name (None: sweep.controller, else shipped)
     terrain: str | None = None  # the ground (a terrain or a mix) every final body meets (None: each run's own)
     finetunes: int = 1  # fine-tunings per final body, each with its own seed: the row is their mean
+    body: str = "mean"  # a sweep's final body: mean (CMA-ES's mean at the end) | best (the highest fitness seen)
 
 
 def _final_step(value: Any, where: str) -> FinalStep | None:
@@ -120,6 +121,8 @@ def _final_step(value: Any, where: str) -> FinalStep | None:
         got = getattr(step, key)
         if not isinstance(got, int) or isinstance(got, bool) or got < least:
             raise ConfigError(f"{where}: final.{key} must be an integer >= {least}, got {got!r}")
+    if step.body not in SWEEP_BODIES:
+        raise ConfigError(f"{where}: final.body must be one of {', '.join(SWEEP_BODIES)}, got {step.body!r}")
     if step.controller is not None:
         from coevo.rl.shipped import resolve_controller
 
@@ -439,7 +442,7 @@ def execute(
         if step.terrain is not None:  # e.g. every search's body on the same mix (a universal body's matrix)
             cfg = dataclasses.replace(cfg, terrain=step.terrain)
         row = final(cfg, str(where.local), where.parent, step.iterations, step.episodes, seed=seed,
-                    label=where.name, controller=step.controller, finetunes=step.finetunes)  # fmt: skip
+                    label=where.name, controller=step.controller, finetunes=step.finetunes, body=step.body)  # fmt: skip
         figures["final_body_return"] = row["return_mean"]
     return {**figures, "wall_s": time.perf_counter() - start, "node": _node()}
 

@@ -28,7 +28,7 @@ from coevo.config import ConfigError, write_config
 from coevo.errors import InputError
 from coevo.experiment import ExperimentConfig, method_name
 from coevo.location import is_uri
-from coevo.rl.train import design_space
+from coevo.rl.train import design_space, ensure_basis
 
 
 def dashboard_address(address: str | None) -> str:
@@ -52,7 +52,8 @@ def check_output_root(out: str | None, flag: str = "--out") -> str:
 def job_files(cfg: ExperimentConfig, folder: Path) -> list[str]:
     """Write the job's working directory (config, basis) into ``folder``; return the sweep's own arguments."""
     if cfg.design.space == "spectral":
-        design_space(cfg)  # a missing or foreign basis fails here, not on the cluster
+        ensure_basis(cfg)  # a missing basis is made here, as coevo train does
+        design_space(cfg)  # a foreign basis fails here, not on the cluster
         shutil.copyfile(cfg.design.basis, folder / "basis.npz")
         cfg = dataclasses.replace(cfg, design=dataclasses.replace(cfg.design, basis="basis.npz"))
     for key in ("controller", "start"):
@@ -97,7 +98,6 @@ def submit_study(study: Any, out: str | None, address: str | None = None, resume
     bases it needs, so the driver on the head runs exactly what was checked here and needs no file of this machine.
     """
     from coevo.rl.checkpoint import file_sha256
-    from coevo.rl.train import ensure_basis
 
     api = dashboard_address(address)
     workdir = Path(tempfile.mkdtemp(prefix="coevo-job-"))
