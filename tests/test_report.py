@@ -228,6 +228,24 @@ def test_searches_whose_bodies_met_another_ground_are_told_apart_by_where_they_s
     assert table.loc["CMA-ES spectral (searched on stair)", "return_mean"] == 6.0
 
 
+def test_a_sweeps_best_and_mean_bodies_are_two_entrants_not_more_seeds_of_one():
+    import pandas as pd
+
+    from coevo.analysis.comparison import differences, final_bodies
+
+    finals = pd.DataFrame({
+        "kind": ["sweep"] * 4, "method": ["sde"] * 4, "terrain": "walk", "seed": [0, 1, 0, 1],
+        "body": ["mean", "mean", "best", "best"], "return_mean": [10.0, 14.0, 6.0, 8.0],
+        "return_before": 0.0, "length_mean": 10.0, "fell_fraction": 1.0,
+    })  # fmt: skip
+    table = final_bodies(finals).set_index("entrant")
+    assert table.seeds.to_dict() == {"CMA-ES spectral": 2, "CMA-ES spectral (best body)": 2}
+    assert table.loc["CMA-ES spectral (best body)", "return_mean"] == 7.0
+    diff = differences(finals).iloc[0]
+    assert (diff.a, diff.b, diff.difference, diff.paired_seeds) == ("CMA-ES spectral", "CMA-ES spectral (best body)",
+                                                                   5.0, 2)  # fmt: skip
+
+
 def test_the_body_by_terrain_matrix_averages_seeds_per_ground():
     import math
 

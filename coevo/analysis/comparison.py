@@ -55,9 +55,13 @@ def with_entrants(finals: pd.DataFrame) -> pd.DataFrame:
 
     With a ``searched_on`` column (a study's runs' own terrain, when its final step put every body on another
     ground, as the ``universal`` study does) the searches are told apart by where they searched:
-    ``CMA-ES spectral (searched on stair)``.
+    ``CMA-ES spectral (searched on stair)``. A sweep's final body taken as the highest fitness it saw (``body``
+    ``best``, not the default CMA-ES mean) is told apart as ``CMA-ES spectral (best body)``, so one finals folder may
+    hold both bodies of the same sweeps without their rows counting as more seeds of one entrant.
     """
     names = [entrant_name(k, m) for k, m in zip(finals["kind"], finals["method"], strict=True)]
+    if "body" in finals:
+        names = [f"{n} (best body)" if b == "best" else n for n, b in zip(names, finals["body"], strict=True)]
     if "searched_on" in finals:
         names = [n if not isinstance(s, str) or s == t else f"{n} (searched on {ground(s)})"
                  for n, s, t in zip(names, finals["searched_on"], finals["terrain"], strict=True)]  # fmt: skip
