@@ -1,0 +1,26 @@
+# The CMA-ES entrants of the walk study from random starts (study-walk.yaml's cma grid without the fixed body, whose
+# sweep has one body) rerun with the final step the shipped file now takes by default: CMA-ES's mean after the last
+# generation (final.body: mean), scored on 64 held-out starts. Same base, settings, budgets and seeds.
+# coevo study docs/report/compare-random-starts-mean/study-walk-mean.yaml --local --out results/study-compare-rs-mean
+name: compare_random_starts_walk_mean
+base: random_starts
+set:
+  sim.threads: 1
+  train.learn_threads: 1
+  train.checkpoint_every: 25
+  sweep.controller: sde
+attempts: 2
+final:
+  iterations: 30
+  episodes: 64
+  controller: sde
+  body: mean
+grids:
+  - name: cma
+    kind: sweep
+    prefix: cma-
+    budget: 300000
+    axes:
+      design: [sde, direct]
+      terrain: [walk]
+      sweep.seed: [0, 1, 2]

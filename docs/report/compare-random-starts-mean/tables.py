@@ -1,0 +1,49 @@
+"""The CMA-ES entrants of the walk comparison from random starts, final step on the mean body and on the best body.
+
+python docs/report/compare-random-starts-mean/tables.py ROOT OUT, where ROOT is the root of study-walk-mean.yaml
+(its finals: the mean bodies) with ROOT/best-finals from, per run RUN and seed S,
+coevo final ROOT/RUN --body best --config ROOT/RUN/config.yaml --controller sde --iterations 30 --episodes 64
+  --seed S --label RUN-best --out ROOT/best-finals
+and ROOT/RUN/validate-{mean,best}.json from
+coevo eval ROOT/RUN/shared --design ROOT/RUN/<body>_design.json --random-start --policy expected --episodes 16
+  --seed 3000000+1000*S --json
+The design policy's rows are the README's 64-episode finals of the same comparison (same final step and starts).
+"""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from coevo.analysis.comparison import differences, final_bodies
+from coevo.results.store import load
+
+root, out = Path(sys.argv[1]), Path(sys.argv[2])
+out.mkdir(parents=True, exist_ok=True)
+finals = load(root, "finals")  # both bodies: best-finals/ lies under the root
+policy = pd.DataFrame({"kind": "train", "method": "sde", "terrain": "walk", "seed": [0, 1, 2], "body": "",
+                       "return_mean": [1177.1, 1016.3, 1142.1]})  # fmt: skip
+bodies = final_bodies(finals)
+bodies.to_csv(out / "final_bodies.csv", index=False, float_format="%.1f")
+diffs = differences(pd.concat([finals, policy], ignore_index=True))
+diffs.to_csv(out / "differences.csv", index=False, float_format="%.4g")
+per_seed = finals.pivot_table(index=["method", "seed"], columns="body", values=["return_before", "return_mean"])
+per_seed.columns = [f"{v}_{b}" for v, b in per_seed.columns]
+rows = []
+for (method, seed), r in per_seed.iterrows():
+    run = root / f"cma-{method}-walk-seed{seed}"
+    val = {b: json.loads((run / f"validate-{b}.json").read_text()) for b in ("mean", "best")}
+    ep = {b: np.array([e["return"] for e in v["per_episode"]]) for b, v in val.items()}
+    rows.append({"method": method, "seed": seed, **r.to_dict(),
+                 "validate16_mean": ep["mean"].mean(), "validate16_best": ep["best"].mean(),
+                 "validate8_mean": ep["mean"][:8].mean(), "validate8_best": ep["best"][:8].mean(),
+                 "best_generation": json.loads((run / "best_design.json").read_text())["generation"]})  # fmt: skip
+seeds = pd.DataFrame(rows)
+seeds.to_csv(out / "per_seed.csv", index=False, float_format="%.1f")
+pd.set_option("display.width", 250)
+print(bodies[["entrant", "seeds", "final body return (mean ± 95 %)", "return_sd_over_seeds", "eval_se",
+              "return_before", "length_mean"]].to_string())  # fmt: skip
+print(diffs[["a", "b", "difference", "bootstrap_lo", "bootstrap_hi", "welch_p", "paired_p", "verdict"]].to_string())
+print(seeds.to_string())
