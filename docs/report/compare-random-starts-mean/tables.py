@@ -8,6 +8,8 @@ and ROOT/RUN/validate-{mean,best}.json from
 coevo eval ROOT/RUN/shared --design ROOT/RUN/<body>_design.json --random-start --policy expected --episodes 16
   --seed 3000000+1000*S --json
 The design policy's rows are the README's 64-episode finals of the same comparison (same final step and starts).
+An optional third argument FT4 holds the spectral sweeps' bodies through the same final step with 4 fine-tunings,
+coevo final ROOT/RUN --body BODY ... --finetunes 4 --label RUN-BODY --out FT4 (finetunes.csv).
 """
 
 import json
@@ -47,3 +49,11 @@ print(bodies[["entrant", "seeds", "final body return (mean ± 95 %)", "return_sd
               "return_before", "length_mean"]].to_string())  # fmt: skip
 print(diffs[["a", "b", "difference", "bootstrap_lo", "bootstrap_hi", "welch_p", "paired_p", "verdict"]].to_string())
 print(seeds.to_string())
+if len(sys.argv) > 3:
+    ft = load(Path(sys.argv[3]), "finals")
+    ft = ft.assign(run=ft.entrant.str.rsplit("-", n=1).str[0])[
+        ["run", "body", "return_before", "return_mean", "finetune_sd", "finetune_returns"]
+    ]
+    ft = ft.assign(finetune_returns=ft.finetune_returns.map(lambda r: " / ".join(f"{v:.1f}" for v in r)))
+    ft.sort_values(["run", "body"]).to_csv(out / "finetunes.csv", index=False, float_format="%.1f")
+    print(ft.sort_values(["run", "body"]).to_string())
