@@ -19,7 +19,7 @@ import numpy as np
 from coevo import __version__
 from coevo.config import ConfigError, to_dict, write_config
 from coevo.errors import InputError
-from coevo.experiment import DETERMINISTIC_POLICIES, POLICIES, SWEEP_BODIES, ExperimentConfig, load
+from coevo.experiment import DEFAULT_BODY, DETERMINISTIC_POLICIES, POLICIES, SWEEP_BODIES, ExperimentConfig, load
 
 
 def _config(args: argparse.Namespace) -> ExperimentConfig:
@@ -603,11 +603,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--body",
         choices=SWEEP_BODIES,
-        default="mean",
-        help="a sweep's final body: CMA-ES's mean after its last generation (mean_design.json, the default) or the "
-        "highest fitness it saw (best_design.json)",
+        default=DEFAULT_BODY,
+        help="a sweep's final body: the highest fitness it saw (best_design.json, the default) or CMA-ES's mean "
+        "after its last generation (mean_design.json)",
     )
-    p.add_argument("--label", help="the entrant's name in the finals table (default: <kind>-<method>[-best])")
+    p.add_argument("--label", help="the entrant's name in the finals table (default: <kind>-<method>[-mean])")
     p.add_argument("--out", default="results/final", help="folder of the finals table (a path or URI)")
 
     p = add("study", cmd_study, "a grid of training runs and sweeps (a study file) as Ray tasks, resumable")

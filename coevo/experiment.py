@@ -200,6 +200,9 @@ DETERMINISTIC_POLICIES: tuple[str, ...] = ("mean", "expected")
 #: A sweep's final body (``coevo final --body``, a study's ``final.body``): the highest fitness it saw
 #: (``best_design.json``) or CMA-ES's distribution mean after its last generation (``mean_design.json``).
 SWEEP_BODIES: tuple[str, ...] = ("best", "mean")
+#: The default of the two: on walk from random starts the mean was +3 % on CMA-ES spectral's bodies (within the
+#: fine-tuning's noise) and -37 % on CMA-ES direct's, whose mean drifts in 240 dimensions (README).
+DEFAULT_BODY = "best"
 
 
 @dataclass(frozen=True)

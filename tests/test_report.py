@@ -239,11 +239,11 @@ def test_a_sweeps_best_and_mean_bodies_are_two_entrants_not_more_seeds_of_one():
         "return_before": 0.0, "length_mean": 10.0, "fell_fraction": 1.0,
     })  # fmt: skip
     table = final_bodies(finals).set_index("entrant")
-    assert table.seeds.to_dict() == {"CMA-ES spectral": 2, "CMA-ES spectral (best body)": 2}
-    assert table.loc["CMA-ES spectral (best body)", "return_mean"] == 7.0
+    assert table.seeds.to_dict() == {"CMA-ES spectral": 2, "CMA-ES spectral (mean body)": 2}
+    assert table.loc["CMA-ES spectral (mean body)", "return_mean"] == 12.0
     diff = differences(finals).iloc[0]
-    assert (diff.a, diff.b, diff.difference, diff.paired_seeds) == ("CMA-ES spectral", "CMA-ES spectral (best body)",
-                                                                   5.0, 2)  # fmt: skip
+    assert (diff.a, diff.b, diff.difference, diff.paired_seeds) == ("CMA-ES spectral", "CMA-ES spectral (mean body)",
+                                                                   -5.0, 2)  # fmt: skip
 
 
 def test_the_body_by_terrain_matrix_averages_seeds_per_ground():

@@ -354,7 +354,7 @@ def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny
     for run_id, row in runs.iterrows():
         assert row.final_body_return == pytest.approx(finals.loc[run_id, "return_mean"])
     assert finals.loc["cma-sde-seed0", "z"].tolist() == pytest.approx(
-        json.loads((root / "cma-sde-seed0" / "mean_design.json").read_text())["z"]  # the default final body
+        json.loads((root / "cma-sde-seed0" / "best_design.json").read_text())["z"]  # the default final body
     )
     # The design policy's run continued the controller: its own iteration count, the controller's weights to start.
     assert load_table(root / "sde-seed0", "training").iteration.tolist() == [0, 1]

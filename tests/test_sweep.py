@@ -84,8 +84,8 @@ def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
         assert main([*args, source]) == 0
     rows = load_table(finals, "finals").set_index("kind")
     assert sorted(rows.index) == ["sweep", "train", "unmodified"]
-    assert rows.loc["sweep", "z"].tolist() == pytest.approx(json.loads((run / "mean_design.json").read_text())["z"])
-    assert rows.loc["sweep", "body"] == "mean" and rows.loc["unmodified", "body"] == ""
+    assert rows.loc["sweep", "z"].tolist() == pytest.approx(json.loads((run / "best_design.json").read_text())["z"])
+    assert rows.loc["sweep", "body"] == "best" and rows.loc["unmodified", "body"] == ""
     assert not len(rows.loc["unmodified", "z"]) and rows.loc["unmodified", "method"] == "fixed"
     # 2 iterations of 2 envs x 8 steps each, plus two evaluations of 2 episodes
     assert (rows.env_steps >= 2 * 2 * 8 + 4).all() and np.isfinite(rows.return_mean).all()
@@ -108,7 +108,7 @@ def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
         main([*args, str(run), "--body", "luckiest"])
 
 
-def test_a_sweep_and_a_final_make_a_missing_basis_and_a_final_takes_the_mean_body(tmp_path, capsys):
+def test_a_sweep_and_a_final_make_a_missing_basis_and_a_final_takes_either_body(tmp_path, capsys):
     """A shipped config sweeps on a fresh clone: the basis it names is made (the shipped controllers' file).
 
     And ``coevo final --body mean`` fine-tunes CMA-ES's mean after the last generation instead of the best body.
@@ -124,20 +124,20 @@ def test_a_sweep_and_a_final_make_a_missing_basis_and_a_final_takes_the_mean_bod
     other, finals = tmp_path / "other" / "basis.npz", tmp_path / "finals"  # coevo final's config names another
     args = ["final", "--out", str(finals), "--controller", str(run / "controller"), "--iterations", "1",
             "--episodes", "1", *[f"--set={s}" for s in [*TINY, f"design.basis={other}"]]]  # fmt: skip
-    assert main([*args, str(run)]) == 0  # the default body: CMA-ES's mean
+    assert main([*args, str(run), "--body", "mean"]) == 0
     assert other.read_bytes() == shipped
     mean, best = (json.loads((run / f"{b}_design.json").read_text())["z"] for b in ("mean", "best"))
     _, cand = keys(run)
     assert all(z != pytest.approx(mean) for z in cand.z.map(list))  # 2 of 4 recombined: no candidate's body
     (run / "mean_design.json").unlink()  # a sweep made before the file was written: the mean in its state
-    assert main([*args, str(run), "--label", "from-state"]) == 0
-    assert main([*args, str(run), "--body", "best"]) == 0
+    assert main([*args, str(run), "--body", "mean", "--label", "from-state"]) == 0
+    assert main([*args, str(run)]) == 0  # the default body: the best
     rows = load_table(finals, "finals").set_index("entrant")
-    assert rows.body.to_dict() == {"sweep-sde": "mean", "from-state": "mean", "sweep-sde-best": "best"}
-    assert rows.z["sweep-sde"].tolist() == pytest.approx(mean) == rows.z["from-state"].tolist()
-    assert rows.z["sweep-sde-best"].tolist() == pytest.approx(best)
+    assert rows.body.to_dict() == {"sweep-sde-mean": "mean", "from-state": "mean", "sweep-sde": "best"}
+    assert rows.z["sweep-sde-mean"].tolist() == pytest.approx(mean) == rows.z["from-state"].tolist()
+    assert rows.z["sweep-sde"].tolist() == pytest.approx(best)
     (run / "sweep_state.pt").rename(tmp_path / "state.pt")  # a folder copied without its state: no mean body
-    assert main([*args, str(run), "--label", "stateless"]) == 2
+    assert main([*args, str(run), "--body", "mean", "--label", "stateless"]) == 2
     assert "neither mean_design.json nor sweep_state.pt" in capsys.readouterr().err
     basis.unlink()  # the configured path means nothing now: the sweep's shared controller carries the sweep's copy
     assert (run / "shared" / "basis.npz").read_bytes() == shipped

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from coevo.experiment import DEFAULT_BODY
 from coevo.results.figures import ci95, terrain_order
 
 #: How entrants are ordered in tables and figures (others follow, sorted).
@@ -55,13 +56,14 @@ def with_entrants(finals: pd.DataFrame) -> pd.DataFrame:
 
     With a ``searched_on`` column (a study's runs' own terrain, when its final step put every body on another
     ground, as the ``universal`` study does) the searches are told apart by where they searched:
-    ``CMA-ES spectral (searched on stair)``. A sweep's final body taken as the highest fitness it saw (``body``
-    ``best``, not the default CMA-ES mean) is told apart as ``CMA-ES spectral (best body)``, so one finals folder may
-    hold both bodies of the same sweeps without their rows counting as more seeds of one entrant.
+    ``CMA-ES spectral (searched on stair)``. A sweep's final body other than the default (``body`` ``mean``:
+    CMA-ES's mean, not the highest fitness seen) is told apart as ``CMA-ES spectral (mean body)``, so one finals
+    folder may hold both bodies of the same sweeps without their rows counting as more seeds of one entrant.
     """
     names = [entrant_name(k, m) for k, m in zip(finals["kind"], finals["method"], strict=True)]
     if "body" in finals:
-        names = [f"{n} (best body)" if b == "best" else n for n, b in zip(names, finals["body"], strict=True)]
+        names = [n if b in ("", None, DEFAULT_BODY) or b != b else f"{n} ({b} body)"
+                 for n, b in zip(names, finals["body"], strict=True)]  # fmt: skip
     if "searched_on" in finals:
         names = [n if not isinstance(s, str) or s == t else f"{n} (searched on {ground(s)})"
                  for n, s, t in zip(names, finals["searched_on"], finals["terrain"], strict=True)]  # fmt: skip

@@ -1,7 +1,7 @@
 """``coevo final``: the last step of a comparison of design searches, the same for every entrant.
 
-An entrant is whatever found a body: a sweep (CMA-ES's mean after its last generation, or with ``body="best"`` the
-highest fitness it saw), a ``coevo train`` run or checkpoint (its design
+An entrant is whatever found a body: a sweep (the highest fitness it saw, or with ``body="mean"`` CMA-ES's mean
+after its last generation), a ``coevo train`` run or checkpoint (its design
 policy's mean), a design JSON, or ``unmodified`` (the fixed body, no search). Its final body gets the same fresh
 fine-tuning budget from the same start controller, then deterministic evaluation episodes, so entrants are
 compared on their bodies and not on the controllers their searches happened to end with. It is the sweep worker's
@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from coevo.config import ConfigError, load_config, to_dict
-from coevo.experiment import SWEEP_BODIES, ExperimentConfig, method_name, upgrade_stored
+from coevo.experiment import DEFAULT_BODY, SWEEP_BODIES, ExperimentConfig, method_name, upgrade_stored
 from coevo.location import Location
 from coevo.morphology.spaces import DesignConfig, DesignSpace, latent_from_file
 from coevo.results.store import write_part
@@ -52,13 +52,12 @@ class Entrant:
     body: str = ""  # a sweep's: best | mean (SWEEP_BODIES)
 
 
-def entrant(source: str, cfg: ExperimentConfig, body: str = "mean") -> Entrant:
+def entrant(source: str, cfg: ExperimentConfig, body: str = DEFAULT_BODY) -> Entrant:
     """The final body ``source`` names (see the module docstring); a design JSON is read in ``cfg``'s space.
 
-    ``body`` picks a sweep's: ``mean`` (``mean_design.json``; for a sweep made before that file was written, the
-    mean in its ``sweep_state.pt``) or ``best`` (``best_design.json``). The mean is the default: on unseen starts
-    the same final controller scored 96 more on it than on the best body (README, The sweep's product). Other
-    sources name one body each.
+    ``body`` picks a sweep's: ``best`` (``best_design.json``, the default) or ``mean`` (``mean_design.json``; for
+    a sweep made before that file was written, the mean in its ``sweep_state.pt``). Other sources name one body
+    each. Why best is the default: :data:`coevo.experiment.DEFAULT_BODY`.
     """
     if body not in SWEEP_BODIES:
         raise ConfigError(f"body must be one of {', '.join(SWEEP_BODIES)}, got {body!r}")
@@ -113,7 +112,7 @@ def final(
     label: str | None = None,
     controller: str | None = None,
     finetunes: int = 1,
-    body: str = "mean",
+    body: str = DEFAULT_BODY,
 ) -> dict[str, Any]:
     """Fine-tune the start controller on ``source``'s final body for ``iterations``, evaluate ``episodes``; record.
 
@@ -153,7 +152,7 @@ def final(
         worker.close()
     result = _mean_result(results)
     triads = entry.space.decode(np.asarray(entry.z, dtype=float)).triads  # every muscle's, whatever the space
-    label = label or f"{entry.kind}-{entry.method}" + ("-best" if entry.body == "best" else "")
+    label = label or f"{entry.kind}-{entry.method}" + (f"-{entry.body}" if entry.body not in ("", DEFAULT_BODY) else "")
     row = {
         "experiment": "final", "run_id": label, "method": entry.method, "terrain": cfg.terrain, "seed": seed,
         "entrant": label, "source": entry.source, "kind": entry.kind, "body": entry.body,

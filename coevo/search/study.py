@@ -33,7 +33,7 @@ import yaml
 
 from coevo.config import ConfigError, from_dict, to_dict
 from coevo.errors import InputError
-from coevo.experiment import SWEEP_BODIES, ExperimentConfig, changes, load, method_name, resolve_config
+from coevo.experiment import DEFAULT_BODY, SWEEP_BODIES, ExperimentConfig, changes, load, method_name, resolve_config
 from coevo.location import Location, is_uri
 from coevo.results.store import load as load_table
 from coevo.results.store import write_part
@@ -108,7 +108,7 @@ class FinalStep:
     controller: str | None = None  # a checkpoint, run folder or shipped name (None: sweep.controller, else shipped)
     terrain: str | None = None  # the ground (a terrain or a mix) every final body meets (None: each run's own)
     finetunes: int = 1  # fine-tunings per final body, each with its own seed: the row is their mean
-    body: str = "mean"  # a sweep's final body: mean (CMA-ES's mean at the end) | best (the highest fitness seen)
+    body: str = DEFAULT_BODY  # a sweep's final body: best (the highest fitness seen) | mean (CMA-ES's at the end)
 
 
 def _final_step(value: Any, where: str) -> FinalStep | None:

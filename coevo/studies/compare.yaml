@@ -19,7 +19,6 @@ final:
   iterations: 30
   episodes: 8
   controller: sde
-  body: best  # the README's figures of this study were made with the best body (the default is now CMA-ES's mean)
 grids:
   - name: sde
     kind: train

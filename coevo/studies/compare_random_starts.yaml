@@ -17,7 +17,6 @@ final:
   iterations: 30
   episodes: 64  # 8 leave a noise of ~200 in a final body's return (README: From random starts)
   controller: sde
-  body: best  # the README's figures of this study were made with the best body (the default is now CMA-ES's mean)
 grids:
   - name: sde
     kind: train

@@ -20,7 +20,6 @@ final:
   episodes: 16
   controller: sde
   terrain: walk:1+rough:1+hilly:1+stair:1
-  body: best  # the README's figures of this study were made with the best body (the default is now CMA-ES's mean)
 grids:
   - name: universal
     prefix: universal-

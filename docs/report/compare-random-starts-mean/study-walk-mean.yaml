@@ -1,6 +1,6 @@
 # The CMA-ES entrants of the walk study from random starts (study-walk.yaml's cma grid without the fixed body, whose
-# sweep has one body) rerun with the final step the shipped file now takes by default: CMA-ES's mean after the last
-# generation (final.body: mean), scored on 64 held-out starts. Same base, settings, budgets and seeds.
+# sweep has one body) rerun with CMA-ES's mean after the last generation as each sweep's final body
+# (final.body: mean; the default is the best body), scored on 64 held-out starts. Same base, settings, budgets, seeds.
 # coevo study docs/report/compare-random-starts-mean/study-walk-mean.yaml --local --out results/study-compare-rs-mean
 name: compare_random_starts_walk_mean
 base: random_starts
