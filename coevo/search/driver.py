@@ -41,7 +41,6 @@ from coevo.rl import checkpoint
 from coevo.rl.evaluate import build_models
 from coevo.rl.shipped import fitting_controller
 from coevo.rl.train import (
-    BASIS,
     code_version,
     config_hash,
     design_space,
@@ -198,8 +197,8 @@ def save_shared(run_dir: Location, meta: dict[str, Any], weights: Weights, gener
     """The shared controller as a checkpoint ``coevo eval`` and ``coevo render`` load: ``<sweep>/shared/model_<g>.pt``.
 
     It carries no design policy (the sweep's designs are CMA-ES's: pair it with ``mean_design.json`` or
-    ``best_design.json``); only the newest is kept. Like a shipped controller's folder it carries its basis, so it is
-    read in the sweep's space wherever the configured basis path points now.
+    ``best_design.json``); only the newest is kept. Like a shipped controller's folder it carries its basis (copied
+    once by :func:`sweep`), so it is read in the sweep's space wherever the configured basis path points now.
     """
     blob = {
         "actor_state_dict": to_tensors(weights["actor"]),
@@ -212,8 +211,6 @@ def save_shared(run_dir: Location, meta: dict[str, Any], weights: Weights, gener
     for old in folder.files("model_*.pt"):
         if old.path != path.path:
             old.delete()
-    if (run_dir / BASIS).is_file() and not (folder / BASIS).is_file():
-        (folder / BASIS).write_bytes((run_dir / BASIS).read_bytes())
     return path
 
 
@@ -298,6 +295,7 @@ def sweep(
     run_dir.mkdir()
     write_config(stored_cfg, run_dir / "config.yaml")
     keep_basis(cfg, run_dir)
+    keep_basis(cfg, run_dir / "shared")  # the shared controller's folder is read in the sweep's space anywhere
     cfg, weights, controller_from = _controller(cfg, run_dir, stream)
     meta = run_meta(cfg, space)
     if state is None:
@@ -511,8 +509,9 @@ def mean_design(space: DesignSpace, es: Any, generation: int) -> dict[str, Any]:
     """CMA-ES's search distribution mean after ``generation`` (``mean_design.json``), inside the box.
 
     cma's ``result.xfavorite``, the mean in the bounded ("phenotype") space, which cma's documentation calls the
-    current best estimate of the optimum. Under a noisy fitness it is the sweep's product to prefer: the highest
-    fitness seen (``best_design.json``) is partly the luckiest evaluation.
+    current best estimate of the optimum. Under a noisy fitness the highest fitness seen (``best_design.json``) is
+    partly the luckiest evaluation; which of the two is the better final body depends on the space
+    (:data:`coevo.experiment.DEFAULT_BODY`).
     """
     return {**space.summary(np.asarray(es.result.xfavorite, dtype=float)), "generation": generation,
             "sigma": float(es.sigma)}  # fmt: skip
