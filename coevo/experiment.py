@@ -205,6 +205,11 @@ SWEEP_BODIES: tuple[str, ...] = ("best", "mean")
 DEFAULT_BODY = "best"
 
 
+def body_tag(body: object) -> str | None:
+    """The name a final body other than the default goes by in labels (``mean``); None for the default or none."""
+    return None if body in ("", None, DEFAULT_BODY) or body != body else str(body)  # body != body: a NaN cell
+
+
 @dataclass(frozen=True)
 class SweepConfig:
     """``coevo sweep``: CMA-ES over the design space's latent, candidates fine-tuning a shared controller."""

@@ -14,7 +14,7 @@ def row(i):
     base.update(
         run_id="r", experiment="e", method="sde", terrain="walk", seed=0, iteration=i, env_steps=10 * i,
         episodes=1, diverged=0, design_episodes=0, design_mean=[0.1, 0.2], design_std=[0.3, 0.3],
-        code_version="x", config_hash="h", return_mean=math.nan,
+        code_version="x", config_hash="h", platform="p", return_mean=math.nan,
     )  # fmt: skip
     return base
 
@@ -101,10 +101,10 @@ def test_an_older_schema_version_reads_with_the_added_columns_as_nan(tmp_path):
     (tmp_path / "run" / "candidates").mkdir(parents=True)
     pq.write_table(pa.Table.from_pylist([row], schema=old.with_metadata(meta)), tmp_path / "run/candidates/g.parquet")
     got = store.load(tmp_path / "run", "candidates")
-    assert version == 3 and list(got.columns) == schema.names  # v2 added the gait metrics, v3 per-terrain returns
+    assert version == 4 and list(got.columns) == schema.names  # v2 gait metrics, v3 per-terrain returns, v4 platform
     assert got[added].isna().all(axis=None) and got.fitness.tolist() == [0.5]
     # A newer version than this coevo knows is refused, naming both.
     meta[b"coevo.schema_version"] = b"9"
     pq.write_table(pa.Table.from_pylist([row], schema=old.with_metadata(meta)), tmp_path / "run/candidates/g.parquet")
-    with pytest.raises(StoreError, match="schema version 9, this coevo reads versions 1 to 3"):
+    with pytest.raises(StoreError, match="schema version 9, this coevo reads versions 1 to 4"):
         store.load(tmp_path / "run", "candidates")

@@ -59,6 +59,9 @@ def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
     assert np.isfinite(cand.gait_speed).all() and cand.gait_duty_factor.between(0, 1).all()  # gait after fine-tuning
     gens = load_table(run, "generations")
     assert gens.generation.tolist() == [0, 1] and (gens.evaluations == 3).all()
+    from coevo.rl.train import host_platform  # each row names the platform that computed it (here all one host)
+
+    assert (cand.platform == host_platform()).all() and (gens.platform == host_platform()).all()
     assert gens.env_steps.is_monotonic_increasing and (gens.sigma > 0).all()
     best = json.loads((run / "best_design.json").read_text())
     assert best["fitness"] == pytest.approx(cand.fitness.max())
@@ -443,3 +446,29 @@ def test_a_candidate_is_evaluated_once_where_every_episode_is_the_same():
         )
     rough = evaluate(ctl, triads, "rough", episodes=3, seed=0)
     assert len({e["return"] for e in rough["per_episode"]}) == 3
+
+
+def test_a_candidates_figures_are_its_seeds_not_its_workers_history(small_basis_file):
+    # Why a sweep repeats on one platform whichever worker takes which candidate: a worker reused for another body
+    # gives the figures a fresh one gives (random starts, so the episodes are not all the same).
+    from coevo.config import to_dict
+    from coevo.rl.train import design_space, host_platform
+    from coevo.search.worker import CandidateWorker
+
+    cfg = tiny(small_basis_file, "task.random_start=true")
+    space = design_space(cfg)
+    used, fresh = CandidateWorker(to_dict(cfg), 0, space), CandidateWorker(to_dict(cfg), 1, space)
+    try:
+        weights = used.shared_state()  # its freshly initialised controller, the same start for both
+        za, zb = np.full(space.dim, 0.5), np.full(space.dim, -0.5)
+        used.evaluate_candidate(weights, za, 7, 11)
+        figures = ["fitness", "return_before", "return_std", "length_mean", "env_steps"]
+        after_another = used.evaluate_candidate(weights, zb, 7, 12)
+        first = fresh.evaluate_candidate(weights, zb, 7, 12)
+        assert [after_another[k] for k in figures] == [first[k] for k in figures]
+        # The fine-tuning's seed is what moves them (so the equality above could fail).
+        assert fresh.evaluate_candidate(weights, zb, 7, 13)["fitness"] != first["fitness"]
+    finally:
+        used.close()
+        fresh.close()
+    assert first["platform"] == host_platform() and "numpy" in first["platform"] and "torch" in first["platform"]

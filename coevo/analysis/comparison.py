@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from coevo.experiment import DEFAULT_BODY
+from coevo.experiment import body_tag
 from coevo.results.figures import ci95, terrain_order
 
 #: How entrants are ordered in tables and figures (others follow, sorted).
@@ -62,8 +62,8 @@ def with_entrants(finals: pd.DataFrame) -> pd.DataFrame:
     """
     names = [entrant_name(k, m) for k, m in zip(finals["kind"], finals["method"], strict=True)]
     if "body" in finals:
-        names = [n if b in ("", None, DEFAULT_BODY) or b != b else f"{n} ({b} body)"
-                 for n, b in zip(names, finals["body"], strict=True)]  # fmt: skip
+        tags = [body_tag(b) for b in finals["body"]]
+        names = [f"{n} ({t} body)" if t else n for n, t in zip(names, tags, strict=True)]
     if "searched_on" in finals:
         names = [n if not isinstance(s, str) or s == t else f"{n} (searched on {ground(s)})"
                  for n, s, t in zip(names, finals["searched_on"], finals["terrain"], strict=True)]  # fmt: skip

@@ -33,7 +33,10 @@ _TERMS = ("vel_reward", "done", "cyclic_hip", "ref_rot", "joint_angle_rew", "act
 #: Every table begins with the run's identity and ends with its provenance.
 _IDENTITY = [("experiment", pa.string()), ("run_id", pa.string()), ("method", pa.string()), ("terrain", pa.string()),
              ("seed", pa.int64())]  # fmt: skip
-_PROVENANCE = [("code_version", pa.string()), ("config_hash", pa.string())]
+#: The CPU and numerical libraries the figures were computed with (:func:`coevo.rl.train.host_platform`; every
+#: table from the versions below on).
+_PLATFORM = [("platform", pa.string())]
+_PROVENANCE = [("code_version", pa.string()), ("config_hash", pa.string()), *_PLATFORM]
 _F, _I, _S, _LIST = pa.float64(), pa.int64(), pa.string(), pa.list_(pa.float64())
 _GAIT = [(f"gait_{m}", _F) for m in GAIT_METRICS]
 #: What a fine-tuned candidate's (or an entrant's final body's) evaluation measured, beside its return.
@@ -54,7 +57,7 @@ def _table(*columns: tuple[str, pa.DataType]) -> pa.Schema:
 #: The tables coevo writes, by name: (schema version, Arrow schema). The README documents every column.
 TABLES: dict[str, tuple[int, pa.Schema]] = {
     "training": (
-        5,
+        6,
         _table(
             ("iteration", _I),
             ("env_steps", _I),
@@ -90,7 +93,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "candidates": (
-        3,
+        4,
         _table(
             ("space", _S),
             ("generation", _I),
@@ -113,7 +116,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "evaluations": (
-        4,
+        5,
         _table(
             ("checkpoint", _S),
             ("iteration", _I),
@@ -133,7 +136,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "runs": (
-        2,
+        3,
         _table(
             ("group", _S),
             ("cell", _S),
@@ -151,7 +154,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "finals": (
-        5,
+        6,
         _table(
             ("entrant", _S),
             ("source", _S),
@@ -175,7 +178,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "generations": (
-        2,
+        3,
         _table(
             ("generation", _I),
             ("best_fitness", _F),
@@ -212,6 +215,12 @@ ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {
     ("finals", 4): _FINETUNES,
     ("finals", 5): [("body", _S)],
     ("runs", 2): [("final_body_return", _F)],
+    ("training", 6): _PLATFORM,
+    ("candidates", 4): _PLATFORM,
+    ("evaluations", 5): _PLATFORM,
+    ("runs", 3): _PLATFORM,
+    ("finals", 6): _PLATFORM,
+    ("generations", 3): _PLATFORM,
 }
 
 

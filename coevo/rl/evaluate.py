@@ -348,7 +348,7 @@ def record_evaluation(
     """
     from coevo.experiment import method_name
     from coevo.rl.shipped import run_folder
-    from coevo.rl.train import code_version, config_hash
+    from coevo.rl.train import code_version, config_hash, host_platform
 
     cfg = controller.cfg
     run = run_folder(controller.path)
@@ -360,7 +360,7 @@ def record_evaluation(
         "iteration": controller.iteration, "design": result["design"], "simulator": result["simulator"],
         "start": "random" if cfg.task.random_start else "init", "policy": result.get("policy", "mean"),
         "z": [] if z is None else np.asarray(z, float).tolist(), "code_version": code_version(),
-        "config_hash": config_hash(cfg),
+        "config_hash": config_hash(cfg), "platform": host_platform(),
     }  # fmt: skip
     rows = []
     for k, e in enumerate(result["per_episode"]):

@@ -10,9 +10,11 @@ dropped (they are redone), and the episodes in flight at the checkpoint start af
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
+import platform
 import shutil
 import subprocess
 import sys
@@ -77,6 +79,29 @@ def code_version() -> str:
         return f"{__version__}+g{sha}"
     except (OSError, subprocess.SubprocessError):
         return __version__
+
+
+@functools.cache
+def host_platform() -> str:
+    """The CPU and numerical libraries this process computes with, as a results row records them (``platform``).
+
+    A figure repeats to the last digit where code, config, seeds and platform are the same. Between CPUs it need not:
+    numpy's OpenBLAS and torch's MKL pick their kernels for the CPU at run time, their roundings differ, and the
+    fine-tuning and falls amplify a rounding into a different episode (README, "Where a sweep repeats").
+    """
+    import mujoco
+    import threadpoolctl
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    blas = next((f"{i['internal_api']} {i.get('architecture') or '?'}"
+                 for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"), "no blas")  # fmt: skip
+    return (f"{cpu} | numpy {np.__version__} {blas} | torch {torch.__version__} "
+            f"{torch.backends.cpu.get_cpu_capability()} | mujoco {mujoco.__version__}")  # fmt: skip
 
 
 def ensure_basis(cfg: ExperimentConfig, stream: TextIO | None = sys.stderr) -> None:
@@ -285,6 +310,7 @@ class _Recorder:
             "seed": cfg.train.seed,
             "code_version": code_version(),
             "config_hash": cfg_hash,
+            "platform": host_platform(),
         }
         self.session_start = time.perf_counter()
         self.session_its = 0

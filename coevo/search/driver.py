@@ -45,6 +45,7 @@ from coevo.rl.train import (
     config_hash,
     design_space,
     ensure_basis,
+    host_platform,
     keep_basis,
     run_meta,
     stamped_run_dir,
@@ -303,7 +304,7 @@ def sweep(
     sw = cfg.sweep
     fixed_cols = {"experiment": sw.experiment or f"sweep-{method}", "run_id": run_dir.name, "method": method,
                   "terrain": cfg.terrain, "seed": sw.seed, "code_version": code_version(),
-                  "config_hash": config_hash(stored_cfg)}  # fmt: skip
+                  "config_hash": config_hash(stored_cfg), "platform": host_platform()}  # fmt: skip
     joined = cluster.join(address, num_cpus=None if address else max(os.cpu_count() or 1, sw.workers * sw.worker_cpus))
     remote = ray.remote(num_cpus=sw.worker_cpus, max_restarts=-1, max_task_retries=0)(CandidateWorker)
     cfg_dict = to_dict(cfg)
@@ -353,10 +354,7 @@ def sweep(
             if ok and (state.best is None or fit[best_i] > state.best["fitness"]):
                 state.best = _best_design(space, zs[best_i], fit[best_i], g, best_i)
             gen_row = {
-                **{
-                    k: fixed_cols[k]
-                    for k in ("experiment", "run_id", "method", "terrain", "seed", "code_version", "config_hash")
-                },  # fmt: skip
+                **fixed_cols,  # the run's identity and provenance, as its candidates' rows begin
                 "generation": g,
                 "best_fitness": max(fit),
                 "mean_fitness": float(np.mean(fit)),
@@ -549,6 +547,7 @@ def _candidate_row(fixed: dict[str, Any], space: DesignSpace, g: int, i: int, z:
         "wall_s": r.get("wall_s", nan),
         "node": r.get("node", ""),
         "worker": r.get("worker", -1),
+        "platform": r.get("platform", fixed["platform"]),  # the worker's, which may run on another node
         **{f"gait_{k}": (r.get("gait") or {}).get(k, nan) for k in GAIT_METRICS},
         **{f"return_{k}": (r.get("per_terrain") or {}).get(k, nan) for k in TERRAIN_KINDS},
     }

@@ -26,12 +26,20 @@ from typing import Any
 import numpy as np
 
 from coevo.config import ConfigError, load_config, to_dict
-from coevo.experiment import DEFAULT_BODY, SWEEP_BODIES, ExperimentConfig, method_name, upgrade_stored
+from coevo.experiment import DEFAULT_BODY, SWEEP_BODIES, ExperimentConfig, body_tag, method_name, upgrade_stored
 from coevo.location import Location
 from coevo.morphology.spaces import DesignConfig, DesignSpace, latent_from_file
 from coevo.results.store import write_part
 from coevo.rl.shipped import controller_name, fitting_controller
-from coevo.rl.train import code_version, config_hash, design_space, ensure_basis, run_meta, with_run_basis
+from coevo.rl.train import (
+    code_version,
+    config_hash,
+    design_space,
+    ensure_basis,
+    host_platform,
+    run_meta,
+    with_run_basis,
+)
 from coevo.search.driver import MEAN_DESIGN, STATE, controller_weights, final_seeds, load_state, mean_design
 from coevo.search.worker import CandidateWorker
 from coevo.sim.gait import METRICS as GAIT_METRICS
@@ -152,7 +160,8 @@ def final(
         worker.close()
     result = _mean_result(results)
     triads = entry.space.decode(np.asarray(entry.z, dtype=float)).triads  # every muscle's, whatever the space
-    label = label or f"{entry.kind}-{entry.method}" + (f"-{entry.body}" if entry.body not in ("", DEFAULT_BODY) else "")
+    tag = body_tag(entry.body)
+    label = label or f"{entry.kind}-{entry.method}" + (f"-{tag}" if tag else "")
     row = {
         "experiment": "final", "run_id": label, "method": entry.method, "terrain": cfg.terrain, "seed": seed,
         "entrant": label, "source": entry.source, "kind": entry.kind, "body": entry.body,
@@ -167,7 +176,7 @@ def final(
         "wall_s": result["wall_s"],
         **{f"gait_{k}": (result.get("gait") or {}).get(k, math.nan) for k in GAIT_METRICS},
         **{f"return_{k}": result["per_terrain"].get(k, math.nan) for k in TERRAIN_KINDS},
-        "code_version": code_version(), "config_hash": config_hash(cfg),
+        "code_version": code_version(), "config_hash": config_hash(cfg), "platform": host_platform(),
     }  # fmt: skip
     write_part(Location.of(out), "finals", f"{_slug(label)}-seed{seed}", [row])
     return row

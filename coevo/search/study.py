@@ -391,6 +391,7 @@ def _row(study: Study, run: StudyRun, root: Location, status: str, **fields: Any
         "error": fields.get("error", ""),
         "code_version": code_version(),
         "config_hash": config_hash(run.cfg),
+        "platform": fields.get("platform", ""),
     }
 
 
@@ -413,7 +414,7 @@ def execute(
     ``final_step`` (:class:`FinalStep` as a dict), the complete run's final body then goes through ``coevo final``
     into the root's ``finals`` table (done again whole if an attempt died in it).
     """
-    from coevo.rl.train import train
+    from coevo.rl.train import host_platform, train
     from coevo.search.driver import STATE, sweep
 
     os.environ.pop("WORLD_SIZE", None)  # else rsl-rl turns on multi-GPU mode
@@ -444,7 +445,7 @@ def execute(
         row = final(cfg, str(where.local), where.parent, step.iterations, step.episodes, seed=seed,
                     label=where.name, controller=step.controller, finetunes=step.finetunes, body=step.body)  # fmt: skip
         figures["final_body_return"] = row["return_mean"]
-    return {**figures, "wall_s": time.perf_counter() - start, "node": _node()}
+    return {**figures, "wall_s": time.perf_counter() - start, "node": _node(), "platform": host_platform()}
 
 
 def _node() -> str:

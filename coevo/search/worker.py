@@ -26,7 +26,7 @@ from coevo.experiment import ExperimentConfig, eval_episodes, make_env
 from coevo.morphology.spaces import DesignConfig, DesignSpace
 from coevo.rl.evaluate import Controller, evaluate
 from coevo.rl.runner import Runner
-from coevo.rl.train import runner_config
+from coevo.rl.train import host_platform, runner_config
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
 
 Weights = dict[str, dict[str, np.ndarray]]
@@ -145,6 +145,7 @@ class CandidateWorker:
             "wall_s": time.perf_counter() - start,
             "node": self.node,
             "worker": self.worker_id,
+            "platform": host_platform(),
             "weights": self.shared_state(),
         }
 
