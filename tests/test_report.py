@@ -65,6 +65,11 @@ def test_a_report_has_every_figure_and_the_summary(runs, tmp_path):
     assert inner.update_rule.tolist() == ["checked"] and "## Sweeps: the inner loop" in md
     # What is there and complete is not reported missing.
     assert not [m for m in result["missing"] if "learning" in m or "basis" in m]
+    # Each run names the platform that computed it (all this machine here), and so does each group of seeds.
+    from coevo.rl.train import host_platform
+
+    assert (pd.read_csv(tmp_path / "report" / "summary.csv").platform == host_platform()).all()
+    assert host_platform() in md.split("## By run")[0]
 
 
 def test_figures_differ_between_methods(runs, tmp_path):

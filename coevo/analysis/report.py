@@ -161,8 +161,19 @@ def summary_table(runs: Sequence[Run], threshold: float) -> pd.DataFrame:
             "wall_min": float(t["wall_s"].max() / 60) if has else math.nan,
             "final_return": final, "final_spread": spread, f"env_steps_to_{threshold:g}": _steps_to(run, threshold),
             "best_fitness": float(run.design["fitness"]) if run.design and "fitness" in run.design else math.nan,
+            "platform": _platforms(run),
         })  # fmt: skip
     return pd.DataFrame(rows)
+
+
+def _platforms(run: Run) -> str:
+    """The platforms that computed a run's rows, joined by ``; `` (empty for rows of a coevo that did not record it).
+
+    More than one means its figures need not repeat to the last digit on any one machine (README, "Where a sweep
+    repeats").
+    """
+    tables = [run.table, run.candidates if run.candidates is not None else pd.DataFrame()]
+    return "; ".join(sorted({p for t in tables if "platform" in t for p in t["platform"].dropna() if p}))
 
 
 def _aggregate(summary: pd.DataFrame) -> pd.DataFrame:
@@ -175,7 +186,9 @@ def _aggregate(summary: pd.DataFrame) -> pd.DataFrame:
     g = summary.groupby(keys, sort=True)
     return g.agg(runs=("run", "count"), seeds=("seed", "nunique"), final_return=("final_return", "mean"),
                  spread_over_runs=("final_return", lambda x: float(np.std(x, ddof=0))),
-                 env_steps=("env_steps", "max"), best_fitness=("best_fitness", "max")).reset_index()  # fmt: skip
+                 env_steps=("env_steps", "max"), best_fitness=("best_fitness", "max"),
+                 platforms=("platform", lambda x: "; ".join(sorted({p for v in x if v for p in v.split("; ")})))
+                 ).reset_index()  # fmt: skip
 
 
 def _frames(run: Run, n: int, out: Path, missing: list[str]) -> dict[str, Any] | None:

@@ -100,8 +100,8 @@ def host_platform() -> str:
         pass
     blas = next((f"{i['internal_api']} {i.get('architecture') or '?'}"
                  for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"), "no blas")  # fmt: skip
-    return (f"{cpu} | numpy {np.__version__} {blas} | torch {torch.__version__} "
-            f"{torch.backends.cpu.get_cpu_capability()} | mujoco {mujoco.__version__}")  # fmt: skip
+    return (f"{cpu}, numpy {np.__version__} {blas}, torch {torch.__version__} "
+            f"{torch.backends.cpu.get_cpu_capability()}, mujoco {mujoco.__version__}")  # fmt: skip
 
 
 def ensure_basis(cfg: ExperimentConfig, stream: TextIO | None = sys.stderr) -> None:
