@@ -185,6 +185,9 @@ def test_two_nodes_a_killed_run_is_retried_and_every_iteration_is_once(tiny_stud
     assert (runs.status == "ok").all() and (runs.attempts >= 1).all()
     assert (runs.attempts == 2).sum() >= 1  # the killed run ran again
     assert runs.node.nunique() == 2  # runs on both nodes
+    from coevo.rl.train import host_platform  # each row names the platform its finished attempt ran on (both: here)
+
+    assert (runs.platform == host_platform()).all()
     _every_iteration_once(root, runs.run_id)
     assert (runs.env_steps == ITERATIONS * 32).all()
 
