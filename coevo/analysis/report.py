@@ -16,7 +16,7 @@ import html
 import json
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -173,7 +173,12 @@ def _platforms(run: Run) -> str:
     repeats").
     """
     tables = [run.table, run.candidates if run.candidates is not None else pd.DataFrame()]
-    return "; ".join(sorted({p for t in tables if "platform" in t for p in t["platform"].dropna() if p}))
+    return _joined(p for t in tables if "platform" in t for p in t["platform"].dropna())
+
+
+def _joined(platforms: Iterable[str]) -> str:
+    """Platforms as one cell: each once, sorted, joined by ``; `` (a cell already joined counts as its parts)."""
+    return "; ".join(sorted({part for p in platforms if p for part in p.split("; ")}))
 
 
 def _aggregate(summary: pd.DataFrame) -> pd.DataFrame:
@@ -187,8 +192,7 @@ def _aggregate(summary: pd.DataFrame) -> pd.DataFrame:
     return g.agg(runs=("run", "count"), seeds=("seed", "nunique"), final_return=("final_return", "mean"),
                  spread_over_runs=("final_return", lambda x: float(np.std(x, ddof=0))),
                  env_steps=("env_steps", "max"), best_fitness=("best_fitness", "max"),
-                 platforms=("platform", lambda x: "; ".join(sorted({p for v in x if v for p in v.split("; ")})))
-                 ).reset_index()  # fmt: skip
+                 platforms=("platform", _joined)).reset_index()  # fmt: skip
 
 
 def _frames(run: Run, n: int, out: Path, missing: list[str]) -> dict[str, Any] | None:
