@@ -96,8 +96,10 @@ class NetworkConfig:
 class PPOConfig:
     """rsl-rl PPO for the control actions (GAE, clipped surrogate), unchanged."""
 
-    learning_rate: float = option(3e-4, "Adam learning rate (start value for the adaptive schedule)", gt=0)
-    schedule: Literal["adaptive", "fixed"] = option("fixed", "fixed or adaptive (KL-driven) learning rate")
+    learning_rate: float = option(3e-4, "Adam learning rate (start value for the adaptive and linear schedules)", gt=0)
+    schedule: Literal["adaptive", "fixed", "linear"] = option(
+        "fixed", "fixed, adaptive (KL-driven) or linear (learning_rate falling to 0 over the run's iterations)"
+    )
     desired_kl: float = option(0.01, "target KL of the adaptive schedule", gt=0)
     epochs: int = option(5, "learning epochs per iteration", ge=1)
     mini_batches: int = option(4, "mini-batches per epoch", ge=1)
@@ -113,6 +115,15 @@ class PPOConfig:
     reward_scale: float = option(
         1.0, "the learner's rewards are the task's times this (critic targets near 1; reported returns unscaled)", gt=0
     )
+
+    def rate_at(self, iteration: int, total: int) -> float | None:
+        """The learning rate of ``iteration`` (0-based) of a run of ``total`` when the schedule sets it, else None.
+
+        Linear: ``learning_rate`` × (1 − iteration / total), so the last iteration still learns (at 1/total).
+        """
+        if self.schedule != "linear":
+            return None
+        return self.learning_rate * (1.0 - iteration / total)
 
 
 @dataclass(frozen=True)

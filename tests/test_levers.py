@@ -379,6 +379,7 @@ def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys
         ("train.network.distribution=sigmoi", "train.network.distribution"),
         ("train.network.distribution=beta train.network.beta_init_mean=1", "train.network.beta_init_mean"),
         ("train.assist.until=0", "train.assist.until"),
+        ("train.ppo.schedule=cosine", "train.ppo.schedule"),
         ("train.assist.strength=-1", "train.assist.strength"),
     ],
 )
@@ -434,6 +435,27 @@ def test_the_assistance_fades_over_its_share_of_the_run_and_a_resumed_run_keeps_
     assert rows["iteration"].tolist() == [0, 1, 2, 3] and rows["assist"].tolist() == [1.0, 0.75, 0.5, 0.25]
     train(load("fixed", [*TINY, "train.iterations=1"]), tmp_path / "plain")  # the default: no assistance
     assert (pd.read_parquet(tmp_path / "plain" / "training")["assist"] == 0).all()
+
+
+def test_a_linear_learning_rate_falls_over_the_run_and_a_resumed_run_keeps_it(tmp_path):
+    over = [*TINY, "train.iterations=4", "train.ppo.schedule=linear", "train.ppo.learning_rate=0.001"]
+    run = tmp_path / "run"
+    train(load("fixed", over), run)
+    falling = [1e-3, 7.5e-4, 5e-4, 2.5e-4]
+    rows = pd.read_parquet(run / "training").sort_values("iteration")
+    np.testing.assert_allclose(rows["learning_rate"], falling, rtol=1e-6)
+    saved = checkpoint.read(checkpoint.checkpoints(run)[-3])  # after iteration 1: Adam set for iteration 2
+    assert saved["iter"] == 1 and saved["optimizer_state_dict"]["param_groups"][0]["lr"] == pytest.approx(5e-4)
+    for path in checkpoint.checkpoints(run)[-2:]:  # as if it had stopped after iteration 1
+        path.unlink()
+    train(load("fixed", over), run, resume=True)
+    rows = pd.read_parquet(run / "training").sort_values("iteration")
+    assert rows["iteration"].tolist() == [0, 1, 2, 3]
+    np.testing.assert_allclose(rows["learning_rate"], falling, rtol=1e-6)
+    # Started from a controller, the schedule is the new run's: it starts again at its own rate.
+    train(load("fixed", [*over, f"train.init={run}", "train.iterations=2"]), tmp_path / "next")
+    rows = pd.read_parquet(tmp_path / "next" / "training").sort_values("iteration")
+    np.testing.assert_allclose(rows["learning_rate"], [1e-3, 5e-4], rtol=1e-6)
 
 
 # -- the shipped controllers ---------------------------------------------------------------------------------------

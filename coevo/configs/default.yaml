@@ -63,7 +63,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     obs_normalization: true
   ppo:
     learning_rate: 0.0003
-    schedule: fixed    # fixed | adaptive (adaptive fell to its 1e-5 floor within the first iterations here)
+    schedule: fixed    # fixed | adaptive (fell to its 1e-5 floor within the first iterations here) | linear (to 0)
     desired_kl: 0.01
     epochs: 5
     mini_batches: 4

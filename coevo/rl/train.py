@@ -249,7 +249,8 @@ def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]
             "entropy_coef": ppo.entropy_coef,
             "learning_rate": ppo.learning_rate,
             "max_grad_norm": ppo.max_grad_norm,
-            "schedule": ppo.schedule,
+            # rsl-rl knows fixed and adaptive; a linear rate is set each iteration (``_Recorder._schedule``).
+            "schedule": "adaptive" if ppo.schedule == "adaptive" else "fixed",
             "desired_kl": ppo.desired_kl,
             "reward_scale": ppo.reward_scale,
             "design": {"space": to_dict(cfg.design), "policy": to_dict(t.design_policy)},
@@ -320,13 +321,19 @@ class _Recorder:
         self.runner = runner
         self.last = time.perf_counter()
         self.last_step_s = runner.env.step_seconds
-        self._assist(runner.current_learning_iteration)
+        self._schedule(runner.current_learning_iteration)
 
-    def _assist(self, iteration: int) -> None:
-        """The balance assistance (``train.assist``) for the rollouts of ``iteration``."""
-        assist = self.cfg.train.assist
-        total = self.cfg.train.total_iterations(self.cfg.sim.num_envs)
-        self.runner.env.set_assist(assist, assist.strength_at(iteration, total))
+    def _schedule(self, iteration: int) -> None:
+        """What changes over the run, set for ``iteration``: the balance assistance and a linear learning rate."""
+        t = self.cfg.train
+        total = t.total_iterations(self.cfg.sim.num_envs)
+        self.runner.env.set_assist(t.assist, t.assist.strength_at(iteration, total))
+        rate = t.ppo.rate_at(iteration, total)
+        if rate is not None:
+            alg = self.runner.alg
+            alg.learning_rate = rate
+            for group in alg.optimizer.param_groups:
+                group["lr"] = rate
 
     def __call__(self, rec: Iteration) -> None:
         alg = self.runner.alg
@@ -380,7 +387,7 @@ class _Recorder:
             "assist": env.assist_strength,
         }
         self.writer.append([row])
-        self._assist(rec.it + 1)
+        self._schedule(rec.it + 1)
         if n_ep:
             self.last_return = row["return_mean"]
         self.session_its += 1
@@ -493,7 +500,7 @@ def start_from(runner: Runner, source: str, meta: dict[str, Any]) -> str:
     runner.alg.load(data, None, True)
     runner.alg.env_steps, runner.alg.wall_s = 0, 0.0
     ppo = ours["ppo"]
-    if ppo["schedule"] == "fixed":  # this run's rate; an adaptive one goes on from where the controller's was
+    if ppo["schedule"] != "adaptive":  # this run's rate; an adaptive one goes on from where the controller's was
         runner.alg.learning_rate = float(ppo["learning_rate"])
         for group in runner.alg.optimizer.param_groups:
             group["lr"] = runner.alg.learning_rate
