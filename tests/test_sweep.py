@@ -207,6 +207,25 @@ def test_a_worker_killed_mid_candidate_is_retried(small_basis_file, tmp_path):
     assert cand.status.isin(["ok", "diverged"]).all()
 
 
+def test_a_candidate_out_of_attempts_is_a_failed_row_and_the_sweep_goes_on(small_basis_file, tmp_path):
+    stop = threading.Event()
+    killer = threading.Thread(target=_kill_a_worker_mid_candidate, args=(stop,), daemon=True)
+    killer.start()
+    try:
+        result = sweep(tiny(small_basis_file, "sweep.generations=1", "sweep.finetune_iterations=3",
+                            "sweep.attempts=1"), tmp_path / "s")  # fmt: skip
+    finally:
+        stop.set()
+    assert result["generations"] == 1
+    got, cand = keys(tmp_path / "s")
+    assert got == [(0, i) for i in range(3)]
+    failed, ok = cand[cand.status == "failed"], cand[cand.status != "failed"]
+    assert len(failed) == 1 and (failed.error != "").all() and failed.fitness.isna().all()
+    # A failed candidate has no figures, so no platform computed them; the others name their worker's.
+    assert (failed.platform == "").all() and (ok.platform != "").all()
+    assert load_table(tmp_path / "s", "generations").failures.tolist() == [1]
+
+
 def test_a_killed_driver_resumes_with_every_key_once(small_basis_file, tmp_path):
     run = tmp_path / "s"
     args = [sys.executable, "-m", "coevo.cli", "sweep", "--local", "--out", str(run),

@@ -547,7 +547,8 @@ def _candidate_row(fixed: dict[str, Any], space: DesignSpace, g: int, i: int, z:
         "wall_s": r.get("wall_s", nan),
         "node": r.get("node", ""),
         "worker": r.get("worker", -1),
-        "platform": r.get("platform", fixed["platform"]),  # the worker's, which may run on another node
+        # The worker's, which may run on another node; a failed candidate has no figures, so no platform.
+        "platform": r.get("platform", ""),
         **{f"gait_{k}": (r.get("gait") or {}).get(k, nan) for k in GAIT_METRICS},
         **{f"return_{k}": (r.get("per_terrain") or {}).get(k, nan) for k in TERRAIN_KINDS},
     }
