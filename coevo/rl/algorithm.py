@@ -81,6 +81,12 @@ class DesignPPO(PPO):
         super().process_env_step(obs, rewards * self.reward_scale, dones, extras)  # × 1.0 is exact
         self.env_steps += int(rewards.shape[0])
 
+    def set_learning_rate(self, rate: float) -> None:
+        """The control policy's Adam rate from now on (what rsl-rl reads as ``learning_rate`` too)."""
+        self.learning_rate = rate
+        for group in self.optimizer.param_groups:
+            group["lr"] = rate
+
     def take_clipped_fraction(self) -> float:
         """Share of the sampled excitations outside [0, 1] (the env clips them) since the last call."""
         fraction = self.clipped / self.sampled if self.sampled else float("nan")
@@ -127,9 +133,7 @@ class DesignPPO(PPO):
         state = loaded_dict["coevo"]
         self.env_steps = int(state["env_steps"])
         self.wall_s = float(state["wall_s"])
-        self.learning_rate = float(state["learning_rate"])
-        for group in self.optimizer.param_groups:
-            group["lr"] = self.learning_rate
+        self.set_learning_rate(float(state["learning_rate"]))
         if self.designer is not None:
             self.designer.load_state_dict(state["design"])
         _set_rng_state(self.env, state["rng"])

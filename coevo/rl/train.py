@@ -330,10 +330,7 @@ class _Recorder:
         self.runner.env.set_assist(t.assist, t.assist.strength_at(iteration, total))
         rate = t.ppo.rate_at(iteration, total)
         if rate is not None:
-            alg = self.runner.alg
-            alg.learning_rate = rate
-            for group in alg.optimizer.param_groups:
-                group["lr"] = rate
+            self.runner.alg.set_learning_rate(rate)
 
     def __call__(self, rec: Iteration) -> None:
         alg = self.runner.alg
@@ -501,9 +498,7 @@ def start_from(runner: Runner, source: str, meta: dict[str, Any]) -> str:
     runner.alg.env_steps, runner.alg.wall_s = 0, 0.0
     ppo = ours["ppo"]
     if ppo["schedule"] != "adaptive":  # this run's rate; an adaptive one goes on from where the controller's was
-        runner.alg.learning_rate = float(ppo["learning_rate"])
-        for group in runner.alg.optimizer.param_groups:
-            group["lr"] = runner.alg.learning_rate
+        runner.alg.set_learning_rate(float(ppo["learning_rate"]))
     if runner.alg.designer is not None:  # Adam's state comes with the design policy; its rate is this run's
         for group in runner.alg.designer.optimizer.param_groups:
             group["lr"] = float(ours["design_policy"]["learning_rate"])

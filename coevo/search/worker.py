@@ -185,9 +185,7 @@ class CandidateWorker:
                     p.requires_grad_(learned and actor_its >= 0 and sw.finetune_std == "learned")
                 if it == 0 or sw.finetune_warmup:  # the KL-adapted step keeps its own rate after the start
                     ramp = min(1.0, (max(actor_its, 0) + 1) / (sw.finetune_warmup + 1))
-                    alg.learning_rate = sw.finetune_lr * ramp
-                    for group in alg.optimizer.param_groups:
-                        group["lr"] = alg.learning_rate
+                    alg.set_learning_rate(sw.finetune_lr * ramp)
                 self.runner.learn(1)
         finally:
             alg.actor.requires_grad_(True)
