@@ -31,17 +31,21 @@ class NetworkConfig:
     actor_hidden: tuple[int, ...] = option((256, 256), "actor hidden layer sizes", ge=1)
     critic_hidden: tuple[int, ...] = option((256, 256), "critic hidden layer sizes", ge=1)
     activation: str = option("elu", "hidden activation", choices=("elu", "relu", "tanh", "selu", "lrelu"))
-    distribution: Literal["gaussian", "heteroscedastic", "beta", "correlated", "lattice", "sigmoid"] = option(
-        "gaussian",
-        "action distribution: gaussian (state-independent std), heteroscedastic (state-dependent std), beta "
-        "(samples inside [0, 1], never clipped), correlated (Gaussian noise correlated across muscles and in time "
-        "through random synergies), lattice (noise in the actor's latent, mapped to the muscles by its last layer), "
-        "sigmoid (a Gaussian pre-activation through MyoSuite's legacy muscle sigmoid, never clipped)",
+    distribution: Literal["gaussian", "heteroscedastic", "beta", "correlated", "lattice", "sigmoid", "synergy"] = (
+        option(
+            "gaussian",
+            "action distribution: gaussian (state-independent std), heteroscedastic (state-dependent std), beta "
+            "(samples inside [0, 1], never clipped), correlated (Gaussian noise correlated across muscles and in time "
+            "through random synergies), lattice (noise in the actor's latent, mapped to the muscles by its last "
+            "layer), sigmoid (a Gaussian pre-activation through MyoSuite's legacy muscle sigmoid, never clipped), "
+            "synergy (one Gaussian excitation per group of muscles whose lengths move together, as DynSyn)",
+        )
     )
     init_noise_std: float = option(0.5, "initial std of the excitation noise (every distribution but beta)", gt=0)
     noise_std_max: float | None = option(
         None,
-        "cap on the learned excitation noise std (gaussian, correlated, sigmoid: of the pre-activation; rsl-rl's "
+        "cap on the learned excitation noise std (gaussian, correlated, synergy, sigmoid: of the pre-activation; "
+        "rsl-rl's "
         "std_range): the entropy bonus otherwise grows it past 1 on excitations that live in [0, 1] (null: no cap)",
         gt=0,
     )
@@ -59,6 +63,12 @@ class NetworkConfig:
         le=1,
     )
     noise_synergies: int = option(8, "correlated: number of random synergies the shared noise is drawn in", ge=1)
+    muscle_groups: int = option(
+        40,
+        "synergy: number of muscle groups the policy acts in (even: half per leg, mirrored; 80 = one per muscle)",
+        ge=2,
+        le=80,
+    )
     noise_latent_dim: int = option(128, "lattice: size of the actor's latent the noise is drawn in", ge=1)
     beta_init_mean: float | None = option(
         None,
@@ -71,14 +81,20 @@ class NetworkConfig:
 
     def validate(self, prefix: str = "") -> None:
         """Cross-field checks."""
-        if self.noise_std_max is not None and self.distribution not in ("gaussian", "correlated", "sigmoid"):
+        if self.noise_std_max is not None and self.distribution not in ("gaussian", "correlated", "sigmoid", "synergy"):
             raise ConfigError(
-                f"config key '{prefix}.noise_std_max': a cap on the std of gaussian, correlated or sigmoid noise, "
+                f"config key '{prefix}.noise_std_max': a cap on the std of gaussian, correlated, sigmoid or synergy "
+                "noise, "
                 f"not of {self.distribution}"
             )
         if self.beta_init_mean is not None and self.distribution != "beta":
             raise ConfigError(
                 f"config key '{prefix}.beta_init_mean': the start of a beta distribution, not of {self.distribution}"
+            )
+        if self.muscle_groups % 2:
+            raise ConfigError(
+                f"config key '{prefix}.muscle_groups': half the groups are on each leg (mirrored), so an even number, "
+                f"got {self.muscle_groups}"
             )
         if self.distribution == "lattice" and self.noise_muscle_correlation >= 1:
             raise ConfigError(

@@ -14,7 +14,9 @@ from tensordict import TensorDict
 from test_train import TINY as TRAIN_TINY
 
 from coevo.cli import main
+from coevo.errors import InputError
 from coevo.experiment import load
+from coevo.morphology.synergy import muscle_synergies
 from coevo.results import store
 from coevo.rl import checkpoint
 from coevo.rl.evaluate import evaluate, load_controller
@@ -22,8 +24,10 @@ from coevo.rl.exploration import (
     CorrelatedGaussianDistribution,
     LatticeDistribution,
     SigmoidGaussianDistribution,
+    SynergyGaussianDistribution,
     clipped_gaussian_mean,
     expected_excitation,
+    myoleg_synergies,
 )
 from coevo.rl.train import train
 from coevo.sim.assist import AssistConfig
@@ -218,10 +222,61 @@ def test_sigmoid_excitations_have_the_density_of_a_squashed_gaussian():
     assert torch.isfinite(dist.log_prob(torch.cat([torch.zeros(8, 80), torch.ones(8, 80)]))).all()
 
 
+def test_synergies_tie_muscles_whose_lengths_move_together_and_mirror_left_onto_right(muscle_names):
+    groups = np.array(myoleg_synergies(40))
+    assert sorted(set(groups.tolist())) == list(range(40))
+    index = {n: i for i, n in enumerate(muscle_names)}
+    group = {n: groups[i] for n, i in index.items()}
+    # Mirrored: a left muscle is in its right partner's group, 20 on.
+    assert all(group[n[:-2] + "_l"] == group[n] + 20 for n in muscle_names if n.endswith("_r"))
+    # Anatomy the lengths find: the vasti move together, and apart from their antagonists the hamstrings.
+    assert group["vaslat_r"] == group["vasmed_r"] == group["vasint_r"]
+    assert group["gaslat_r"] == group["gasmed_r"]
+    assert group["bflh_r"] != group["vaslat_r"] and group["tibant_r"] != group["soleus_r"]
+    # One group per muscle at 80; an odd count is refused.
+    assert sorted(muscle_synergies(load_model(), 80, samples=500)) == list(range(80))
+    with pytest.raises(InputError, match="even number"):
+        muscle_synergies(load_model(), 7, samples=500)
+
+
+def test_synergy_actions_are_constant_within_groups_and_have_the_group_gaussians_density(muscle_names):
+    torch.manual_seed(0)
+    groups = torch.as_tensor(myoleg_synergies(40))
+    dist = SynergyGaussianDistribution(80, groups=groups.tolist(), init_std=0.7)
+    assert dist.input_dim == 40
+    mean = torch.randn(16, 40)
+    dist.update(mean)
+    a = dist.sample()
+    assert a.shape == (16, 80)
+    for g in range(40):  # every muscle of a group gets the group's excitation
+        members = a[:, groups == g]
+        assert torch.equal(members, members[:, :1].expand_as(members))
+    first = [int(torch.nonzero(groups == g)[0]) for g in range(40)]
+    group_normal = torch.distributions.Normal(mean, 0.7)
+    torch.testing.assert_close(dist.log_prob(a), group_normal.log_prob(a[:, first]).sum(-1))
+    torch.testing.assert_close(dist.entropy, group_normal.entropy().sum(-1))
+    assert torch.equal(dist.deterministic_output(mean), mean[:, groups]) and torch.equal(dist.mean, mean[:, groups])
+    # A mirrored action is still one of the representation's (rsl-rl's symmetry extension mirrors stored actions).
+    mirrored = myoleg_mirror().actions(a)
+    for g in range(40):
+        members = mirrored[:, groups == g]
+        assert torch.equal(members, members[:, :1].expand_as(members))
+    # With a group per muscle it is rsl-rl's Gaussian.
+    own = SynergyGaussianDistribution(80, groups=list(range(80)), init_std=0.7)
+    plain = GaussianDistribution(80, init_std=0.7)
+    x = torch.randn(16, 80)
+    own.update(x)
+    plain.update(x)
+    torch.testing.assert_close(own.log_prob(x + 0.3), plain.log_prob(x + 0.3))
+    with pytest.raises(ValueError, match="every group"):
+        SynergyGaussianDistribution(80, groups=[0] * 40 + [2] * 40)
+
+
 @pytest.mark.parametrize(
     "dist",
     [
         GaussianDistribution(80, init_std=1.4),
+        SynergyGaussianDistribution(80, groups=[i // 2 for i in range(80)], init_std=1.2),
         HeteroscedasticGaussianDistribution(80, init_std=0.8, std_type="log"),
         SigmoidGaussianDistribution(80, init_std=0.6),
         LatticeDistribution(80, init_std=0.9, latent_dim=32, latent_share=0.5),
@@ -264,9 +319,10 @@ def test_the_clipped_gaussian_mean_tends_to_the_clipped_mean_as_the_noise_vanish
          "train.network.noise_muscle_correlation=0.5"],
         ["train.network.distribution=lattice", "train.network.noise_latent_dim=16"],
         ["train.network.distribution=sigmoid"],
+        ["train.network.distribution=synergy", "train.symmetry.augmentation=true"],
         ["train.symmetry.augmentation=true", "train.symmetry.mirror_loss=0.5"],
     ],
-    ids=["gaussian", "heteroscedastic", "beta", "beta_low", "correlated", "lattice", "sigmoid", "symmetry"],
+    ids=["gaussian", "heteroscedastic", "beta", "beta_low", "correlated", "lattice", "sigmoid", "synergy", "symmetry"],
 )  # fmt: skip
 def test_each_lever_trains_checkpoints_and_resumes(levers, small_basis_file, tmp_path):
     cfg = load("default", [*TINY, f"design.basis={small_basis_file}", *levers])
@@ -380,6 +436,8 @@ def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys
         ("train.network.distribution=beta train.network.beta_init_mean=1", "train.network.beta_init_mean"),
         ("train.assist.until=0", "train.assist.until"),
         ("train.ppo.schedule=cosine", "train.ppo.schedule"),
+        ("train.network.distribution=synergy train.network.muscle_groups=7", "train.network.muscle_groups"),
+        ("train.network.muscle_groups=81", "train.network.muscle_groups"),
         ("train.assist.strength=-1", "train.assist.strength"),
     ],
 )

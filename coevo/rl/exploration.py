@@ -7,12 +7,16 @@ excitations inside their range instead of Gaussian samples clipped at 0 and 1. r
 correlated across muscles or in time, which the muscle-control literature finds decisive for over-actuated
 bodies (independent noise per muscle mostly cancels between antagonists; Lattice, DEP-RL), so
 :class:`CorrelatedGaussianDistribution` and :class:`LatticeDistribution` add it as ``Distribution`` subclasses,
-not a fork; :class:`SigmoidGaussianDistribution` maps a Gaussian through MyoSuite's legacy muscle sigmoid.
+not a fork; :class:`SigmoidGaussianDistribution` maps a Gaussian through MyoSuite's legacy muscle sigmoid, and
+:class:`SynergyGaussianDistribution` samples one excitation per group of muscles whose lengths move together
+(DynSyn's representation, :mod:`coevo.morphology.synergy`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -23,6 +27,7 @@ from torch import nn
 from torch.distributions import Normal
 
 from coevo.experiment import NetworkConfig
+from coevo.morphology.synergy import muscle_synergies
 
 #: ``train.network.distribution`` → the class rsl-rl's actor builds.
 CLASSES = {
@@ -32,7 +37,16 @@ CLASSES = {
     "correlated": "coevo.rl.exploration:CorrelatedGaussianDistribution",
     "lattice": "coevo.rl.exploration:LatticeDistribution",
     "sigmoid": "coevo.rl.exploration:SigmoidGaussianDistribution",
+    "synergy": "coevo.rl.exploration:SynergyGaussianDistribution",
 }
+
+
+@functools.cache
+def myoleg_synergies(n_groups: int) -> tuple[int, ...]:
+    """The synergy group of each MyoLeg muscle (:func:`coevo.morphology.synergy.muscle_synergies`), once per process."""
+    from coevo.sim.myoleg import load_model  # noqa: PLC0415 - the sim layer pulls in the env only when needed
+
+    return tuple(muscle_synergies(load_model(), n_groups))
 
 
 def distribution_cfg(net: NetworkConfig) -> dict[str, Any]:
@@ -46,9 +60,11 @@ def distribution_cfg(net: NetworkConfig) -> dict[str, Any]:
         cfg.update(init_std=net.init_noise_std, std_type="log")  # a log head cannot go negative
     else:
         cfg["init_std"] = net.init_noise_std
-        if net.noise_std_max is not None:  # gaussian, correlated or sigmoid (the config checks)
+        if net.noise_std_max is not None:  # gaussian, correlated, sigmoid or synergy (checked)
             cfg["std_range"] = (1e-6, net.noise_std_max)  # rsl-rl clamps the std into this range
-    if net.distribution == "lattice":
+    if net.distribution == "synergy":
+        cfg["groups"] = list(myoleg_synergies(net.muscle_groups))
+    elif net.distribution == "lattice":
         cfg.update(
             latent_dim=net.noise_latent_dim,
             latent_share=net.noise_muscle_correlation,
@@ -155,6 +171,81 @@ class SigmoidGaussianDistribution(GaussianDistribution):
         u = self.unsquash(a)
         log_jacobian = math.log(self.GAIN) + torch.log(a) + torch.log1p(-a)  # log da/du
         return self._distribution.log_prob(u).sum(dim=-1) - log_jacobian.sum(dim=-1)
+
+
+class _Broadcast(nn.Module):
+    """Group values → muscle values (export-friendly)."""
+
+    def __init__(self, group_of: torch.Tensor) -> None:
+        super().__init__()
+        self.register_buffer("group_of", group_of.clone())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x[..., self.group_of]
+
+
+class SynergyGaussianDistribution(GaussianDistribution):
+    """A Gaussian over muscle groups: every muscle of a group gets its group's excitation (DynSyn's representation).
+
+    The actor's MLP outputs one mean per group and the distribution holds one learned std per group, so the policy
+    acts, and explores, in ``groups`` dimensions instead of one per muscle; the action handed to the env is the
+    group excitation broadcast to the group's muscles, and nothing downstream (env, clipping, symmetry, evaluation)
+    changes. Since an action is constant within each group, its group excitations are read back exactly from each
+    group's first muscle, and PPO's log-probability, entropy and KL are the group Gaussian's. The grouping is a buffer,
+    so a checkpoint carries the representation it was trained in. DynSyn's state-dependent per-muscle weights (±10 %
+    around the group's excitation, late in training) are not modelled.
+    """
+
+    def __init__(self, output_dim: int, groups: Sequence[int], init_std: float = 1.0, **kwargs: Any) -> None:
+        """``groups``: the group (0 … G − 1) of each of the ``output_dim`` muscles; every group non-empty."""
+        group_of = torch.as_tensor(list(groups), dtype=torch.long)
+        if group_of.shape != (output_dim,):
+            raise ValueError(f"groups must name a group for each of the {output_dim} muscles, got {len(group_of)}")
+        n = int(group_of.max()) + 1
+        first = [int(torch.nonzero(group_of == g)[0]) if (group_of == g).any() else -1 for g in range(n)]
+        if min(group_of.tolist()) < 0 or -1 in first:
+            raise ValueError(f"groups must number every group from 0 to {n - 1} with at least one muscle")
+        super().__init__(n, init_std=init_std, **kwargs)
+        self.output_dim = output_dim  # muscles; the Gaussian's dimension is the groups'
+        self.groups = n
+        self.register_buffer("group_of", group_of)
+        self.register_buffer("first_member", torch.as_tensor(first, dtype=torch.long))
+
+    def sample(self) -> torch.Tensor:
+        """Group excitations drawn from the Gaussian, broadcast to the muscles."""
+        return super().sample()[..., self.group_of]
+
+    def deterministic_output(self, mlp_output: torch.Tensor) -> torch.Tensor:
+        """The group means, broadcast to the muscles."""
+        return mlp_output[..., self.group_of]
+
+    def as_deterministic_output_module(self) -> nn.Module:
+        """The broadcast, for export."""
+        return _Broadcast(self.group_of)
+
+    @property
+    def input_dim(self) -> int:
+        """The actor's MLP outputs one mean per group."""
+        return self.groups
+
+    @property
+    def mean(self) -> torch.Tensor:
+        """Each muscle's mean excitation (its group's)."""
+        return self._distribution.mean[..., self.group_of]  # type: ignore[union-attr]
+
+    @property
+    def std(self) -> torch.Tensor:
+        """Each muscle's std (its group's)."""
+        return self._distribution.stddev[..., self.group_of]  # type: ignore[union-attr]
+
+    @property
+    def params(self) -> tuple[torch.Tensor, ...]:
+        """(group mean, group std): what the rollout storage keeps and the KL compares."""
+        return (self._distribution.mean, self._distribution.stddev)  # type: ignore[union-attr]
+
+    def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+        """The group Gaussian's log-density at the action's group excitations."""
+        return self._distribution.log_prob(outputs[..., self.first_member]).sum(dim=-1)  # type: ignore[union-attr]
 
 
 def ar1_step(x: torch.Tensor | None, shape: tuple[int, ...], rho: float) -> torch.Tensor:
