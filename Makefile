@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 test: $(STAMP) gl
-	$(PY) -m pytest -q --durations=10
+	PYTHONFAULTHANDLER=1 $(PY) -m pytest -q --durations=10
 
 # coevo render and the report's frames draw offscreen through EGL (Mesa's software renderer without a GPU). Installed
 # from Debian's registry where it is missing and apt-get may run; elsewhere install libegl1 libgl1-mesa-dri yourself.

@@ -56,3 +56,24 @@ def small_basis():
 @pytest.fixture(scope="session")
 def small_basis_file(small_basis, tmp_path_factory):
     return small_basis.save(tmp_path_factory.mktemp("basis") / "basis.npz")
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    session.config.stash[_EXIT_STATUS] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config: pytest.Config) -> None:
+    # Leave without the interpreter's teardown once pytest has reported: one CI run (294 passed) then died of a
+    # segmentation fault after the summary, while the interpreter tore down (where the native libraries' global
+    # state goes: Ray's, torch's, MuJoCo's; no stack was recorded), which no test exercises and which turned a passing
+    # suite into a failing `make test`. PYTHONFAULTHANDLER (the Makefile) dumps the threads of a crash in a test.
+    if _EXIT_STATUS in config.stash and not os.environ.get("COEVO_TEST_FULL_TEARDOWN"):
+        import sys
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(config.stash[_EXIT_STATUS])
+
+
+_EXIT_STATUS = pytest.StashKey[int]()
