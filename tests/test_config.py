@@ -1,11 +1,15 @@
 import pytest
+import yaml
 
-from coevo.config import ConfigError, to_dict
+from coevo.config import ConfigError, flatten, to_dict
 from coevo.experiment import ExperimentConfig, default_config_path, load, make_env
 
 
-def test_default_file_matches_code_defaults():
+def test_default_file_matches_code_defaults_and_states_every_key():
     assert to_dict(load(default_config_path())) == to_dict(ExperimentConfig())
+    # The README says default.yaml holds every key: a key left out would read as its default unseen.
+    stated = flatten(yaml.safe_load(default_config_path().read_text()))
+    assert sorted(set(flatten(to_dict(ExperimentConfig()))) - set(stated)) == []
 
 
 @pytest.mark.parametrize(

@@ -33,7 +33,11 @@ task:                  # MyoSuite's registered values for the four walking envs
   target_x_vel: 0.0
   target_y_vel: 1.2
   reset_keyframe: 2
+  random_start: false  # MyoSuite's random reset instead of its init (README: From random starts)
   random_terrain_scale: false
+  terrain_obs: null    # the terrain observation group (null: on for a mix, off for one terrain)
+  scan_points: 8       # height scan: points straight ahead of the pelvis
+  scan_spacing: 0.2    # metres between them (the first that far ahead)
   reward:              # dense reward = sum of weight * term
     vel_reward: 5.0    # forward progress
     done: -100.0
@@ -51,15 +55,20 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
   seed: 0
   learn_threads: 1     # torch threads in the update; rollout inference uses 1 (README: Training loop)
   experiment: null     # results/<experiment>/<run>/ (null: the method name, e.g. sde)
+  init: null           # start from this controller (a checkpoint, run folder or shipped name)
   network:
     actor_hidden: [256, 256]
     critic_hidden: [256, 256]
     activation: elu
-    distribution: gaussian       # gaussian | heteroscedastic | beta | correlated (README: Learning levers)
+    distribution: gaussian       # gaussian | heteroscedastic | beta | correlated | lattice | sigmoid | synergy
     init_noise_std: 0.5
+    noise_std_max: null          # cap on the learned std (gaussian, correlated, sigmoid, synergy; null: none)
     noise_time_correlation: 0.9  # correlated: AR(1) coefficient per control step (0.9: ~10 steps, 0.1 s)
     noise_muscle_correlation: 0.5  # correlated: share of each muscle's noise drawn through shared synergies
     noise_synergies: 8
+    noise_latent_dim: 128        # lattice: size of the actor's latent the noise is drawn in
+    muscle_groups: 40            # synergy: groups of muscles whose lengths move together (half per leg)
+    beta_init_mean: null         # beta: the mean excitation every muscle starts at (null: rsl-rl's, ~0.5)
     obs_normalization: true
   ppo:
     learning_rate: 0.0003
@@ -74,6 +83,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     value_loss_coef: 1.0
     clip_value_loss: false # rsl-rl's clipped value loss moves a value by at most `clip` per update: too slow here
     max_grad_norm: 1.0
+    reward_scale: 1.0  # PPO learns from rewards times this; reported returns stay the task's
   symmetry:            # rsl-rl's symmetry extension with the MyoLeg mirror (coevo.sim.mirror)
     augmentation: false  # mirrored copies of every mini-batch (doubles the update)
     mirror_loss: 0.0   # weight of the mirror loss (0 = off)
@@ -115,8 +125,11 @@ sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fin
   finetune_std: learned  # learned | frozen: the exploration noise while fine-tuning
   finetune_kl: null    # KL-bounded step: rsl-rl's adaptive schedule with this desired KL
   eval_episodes: null   # null: 1 where every episode is the same (walk, hilly, stair), else 8 (rough)
+  eval_seeds: generation  # generation | fixed: the evaluation's seeds drawn anew each generation, or the same
+  eval_policy: mean    # mean | sampled | expected: what a candidate's evaluation runs
   update: checked      # frozen | best | mean | weighted | checked (README: the sweep's inner loop)
   check_bodies: null   # checked: the generation's best bodies the incumbent and the best candidate are compared on (null: all)
+  check_seeds: fitness # fitness | fresh: the starts the check compares the two controllers from
   workers: 2
   worker_cpus: 1
   worker_envs: 16
