@@ -45,8 +45,8 @@ class NetworkConfig:
     noise_std_max: float | None = option(
         None,
         "cap on the learned excitation noise std (gaussian, correlated, synergy, sigmoid: of the pre-activation; "
-        "rsl-rl's "
-        "std_range): the entropy bonus otherwise grows it past 1 on excitations that live in [0, 1] (null: no cap)",
+        "rsl-rl's std_range): the entropy bonus otherwise grows it past 1 on excitations that live in [0, 1] "
+        "(null: no cap)",
         gt=0,
     )
     noise_time_correlation: float = option(
@@ -84,8 +84,7 @@ class NetworkConfig:
         if self.noise_std_max is not None and self.distribution not in ("gaussian", "correlated", "sigmoid", "synergy"):
             raise ConfigError(
                 f"config key '{prefix}.noise_std_max': a cap on the std of gaussian, correlated, sigmoid or synergy "
-                "noise, "
-                f"not of {self.distribution}"
+                f"noise, not of {self.distribution}"
             )
         if self.beta_init_mean is not None and self.distribution != "beta":
             raise ConfigError(

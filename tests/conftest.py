@@ -2,6 +2,7 @@
 
 import os
 import signal
+import sys
 import tempfile
 from pathlib import Path
 
@@ -69,8 +70,6 @@ def pytest_unconfigure(config: pytest.Config) -> None:
     # state goes: Ray's, torch's, MuJoCo's; no stack was recorded), which no test exercises and which turned a passing
     # suite into a failing `make test`. PYTHONFAULTHANDLER (the Makefile) dumps the threads of a crash in a test.
     if _EXIT_STATUS in config.stash and not os.environ.get("COEVO_TEST_FULL_TEARDOWN"):
-        import sys
-
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(config.stash[_EXIT_STATUS])

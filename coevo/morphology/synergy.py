@@ -20,7 +20,7 @@ from scipy.spatial.distance import squareform
 
 from coevo.errors import InputError
 from coevo.morphology.spectral import BasisConfig, sample_lengths
-from coevo.morphology.symmetry import SymmetryGroups
+from coevo.morphology.symmetry import SIDES, SymmetryGroups
 
 #: Muscle-length samples the grouping is computed from (it is the same from 2,000 on, for two seeds; ~4 s).
 SAMPLES = 4000
@@ -39,7 +39,7 @@ def muscle_synergies(model: mujoco.MjModel, n_groups: int, seed: int = 0, sample
     per_side = pairs.n_groups
     if n_groups % 2 or not 2 <= n_groups <= 2 * per_side:
         raise InputError(f"muscle groups must be an even number in [2, {2 * per_side}] (half per leg), got {n_groups}")
-    right = [next(i for i in idx if names[i].endswith("_r")) for idx in pairs.members]
+    right = [next(i for i in idx if names[i].endswith(SIDES[0])) for idx in pairs.members]
     lengths, _ = sample_lengths(model, BasisConfig(samples=samples, seed=seed), progress=False)
     corr = np.corrcoef(lengths[:, right].T)
     distance = np.clip(1.0 - corr, 0.0, 2.0)
@@ -51,5 +51,5 @@ def muscle_synergies(model: mujoco.MjModel, n_groups: int, seed: int = 0, sample
     group_of = np.empty(model.nu, dtype=int)
     for pair, label in zip(pairs.members, labels, strict=True):
         for i in pair:
-            group_of[i] = order[label] + (0 if names[i].endswith("_r") else n_groups // 2)
+            group_of[i] = order[label] + (0 if names[i].endswith(SIDES[0]) else n_groups // 2)
     return [int(g) for g in group_of]

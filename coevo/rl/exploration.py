@@ -198,18 +198,16 @@ class SynergyGaussianDistribution(GaussianDistribution):
 
     def __init__(self, output_dim: int, groups: Sequence[int], init_std: float = 1.0, **kwargs: Any) -> None:
         """``groups``: the group (0 … G − 1) of each of the ``output_dim`` muscles; every group non-empty."""
-        group_of = torch.as_tensor(list(groups), dtype=torch.long)
-        if group_of.shape != (output_dim,):
-            raise ValueError(f"groups must name a group for each of the {output_dim} muscles, got {len(group_of)}")
-        n = int(group_of.max()) + 1
-        first = [int(torch.nonzero(group_of == g)[0]) if (group_of == g).any() else -1 for g in range(n)]
-        if min(group_of.tolist()) < 0 or -1 in first:
+        ids = [int(g) for g in groups]
+        if len(ids) != output_dim:
+            raise ValueError(f"groups must name a group for each of the {output_dim} muscles, got {len(ids)}")
+        n = max(ids) + 1
+        if set(ids) != set(range(n)):
             raise ValueError(f"groups must number every group from 0 to {n - 1} with at least one muscle")
         super().__init__(n, init_std=init_std, **kwargs)
         self.output_dim = output_dim  # muscles; the Gaussian's dimension is the groups'
-        self.groups = n
-        self.register_buffer("group_of", group_of)
-        self.register_buffer("first_member", torch.as_tensor(first, dtype=torch.long))
+        self.register_buffer("group_of", torch.as_tensor(ids, dtype=torch.long))
+        self.register_buffer("first_member", torch.as_tensor([ids.index(g) for g in range(n)], dtype=torch.long))
 
     def sample(self) -> torch.Tensor:
         """Group excitations drawn from the Gaussian, broadcast to the muscles."""
@@ -226,7 +224,7 @@ class SynergyGaussianDistribution(GaussianDistribution):
     @property
     def input_dim(self) -> int:
         """The actor's MLP outputs one mean per group."""
-        return self.groups
+        return self.first_member.numel()
 
     @property
     def mean(self) -> torch.Tensor:
