@@ -69,6 +69,13 @@ class NetworkConfig:
         ge=2,
         le=80,
     )
+    muscle_residual: float = option(
+        0.0,
+        "synergy: how far each muscle may leave its group's excitation, the bound of its own mean offset and the std "
+        "of its own noise (0: every muscle gets its group's excitation)",
+        ge=0,
+        le=0.5,
+    )
     noise_latent_dim: int = option(128, "lattice: size of the actor's latent the noise is drawn in", ge=1)
     beta_init_mean: float | None = option(
         None,
@@ -94,6 +101,11 @@ class NetworkConfig:
             raise ConfigError(
                 f"config key '{prefix}.muscle_groups': half the groups are on each leg (mirrored), so an even number, "
                 f"got {self.muscle_groups}"
+            )
+        if self.muscle_residual > 0 and self.distribution != "synergy":
+            raise ConfigError(
+                f"config key '{prefix}.muscle_residual': a muscle's departure from its synergy group, not a lever of "
+                f"{self.distribution}"
             )
         if self.distribution == "lattice" and self.noise_muscle_correlation >= 1:
             raise ConfigError(

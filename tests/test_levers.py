@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from rsl_rl.models import MLPModel
 from rsl_rl.modules import BetaDistribution, GaussianDistribution, HeteroscedasticGaussianDistribution
 from tensordict import TensorDict
 from test_train import TINY as TRAIN_TINY
@@ -23,9 +24,11 @@ from coevo.rl.evaluate import evaluate, load_controller
 from coevo.rl.exploration import (
     CorrelatedGaussianDistribution,
     LatticeDistribution,
+    ResidualSynergyDistribution,
     SigmoidGaussianDistribution,
     SynergyGaussianDistribution,
     clipped_gaussian_mean,
+    distribution_cfg,
     expected_excitation,
     myoleg_synergies,
 )
@@ -272,11 +275,47 @@ def test_synergy_actions_are_constant_within_groups_and_have_the_group_gaussians
         SynergyGaussianDistribution(80, groups=[0] * 40 + [2] * 40)
 
 
+def test_the_synergy_residual_is_the_block_gaussian_and_starts_as_the_pure_synergy_policy():
+    torch.manual_seed(0)
+    groups = torch.as_tensor(myoleg_synergies(40))
+    dist = ResidualSynergyDistribution(80, groups=groups.tolist(), init_std=0.6, residual=0.1).double()
+    assert dist.input_dim == 40 + 80
+    group_std = torch.linspace(0.2, 0.9, 40, dtype=torch.float64)  # a different std per group
+    with torch.no_grad():
+        dist.std_param.copy_(group_std)
+    out = torch.randn(8, 120, dtype=torch.float64)
+    dist.update(out)
+    mean = out[:, :40][:, groups] + 0.1 * torch.tanh(out[:, 40:])
+    member = torch.nn.functional.one_hot(groups, 40).to(torch.float64)  # P: muscles × groups
+    cov = member @ torch.diag(group_std**2) @ member.T + 0.01 * torch.eye(80, dtype=torch.float64)
+    exact = torch.distributions.MultivariateNormal(mean, covariance_matrix=cov)
+    a = dist.sample()
+    torch.testing.assert_close(dist.log_prob(a), exact.log_prob(a))
+    torch.testing.assert_close(dist.entropy, exact.entropy())
+    torch.testing.assert_close(dist.std, cov.diagonal().sqrt().expand(8, 80))
+    assert torch.equal(dist.deterministic_output(out), mean) and torch.equal(dist.mean, mean)
+    # Draws have that covariance: muscles of a group share their group's noise, and leave it by the residual only.
+    dist.update(torch.zeros(20_000, 120, dtype=torch.float64))
+    draws = dist.sample()
+    torch.testing.assert_close(torch.cov(draws.T), cov, atol=0.02, rtol=0.0)
+    # In an actor, the offsets start at zero: the mean is the pure synergy policy's.
+    net = load("default", ["train.network.distribution=synergy", "train.network.muscle_residual=0.1"]).train.network
+    obs = TensorDict({"policy": torch.randn(4, 12)}, batch_size=[4])
+    actor = MLPModel(obs, {"actor": ["policy"]}, "actor", 80, [16], distribution_cfg=distribution_cfg(net))
+    assert isinstance(actor.distribution, ResidualSynergyDistribution)
+    raw = actor.mlp(obs["policy"])
+    assert torch.equal(raw[:, 40:], torch.zeros(4, 80))
+    assert torch.equal(actor(obs), raw[:, :40][:, groups])
+    with pytest.raises(ValueError, match="positive"):
+        ResidualSynergyDistribution(80, groups=groups.tolist(), residual=0.0)
+
+
 @pytest.mark.parametrize(
     "dist",
     [
         GaussianDistribution(80, init_std=1.4),
         SynergyGaussianDistribution(80, groups=[i // 2 for i in range(80)], init_std=1.2),
+        ResidualSynergyDistribution(80, groups=[i // 2 for i in range(80)], init_std=1.2, residual=0.2),
         HeteroscedasticGaussianDistribution(80, init_std=0.8, std_type="log"),
         SigmoidGaussianDistribution(80, init_std=0.6),
         LatticeDistribution(80, init_std=0.9, latent_dim=32, latent_share=0.5),
@@ -320,9 +359,13 @@ def test_the_clipped_gaussian_mean_tends_to_the_clipped_mean_as_the_noise_vanish
         ["train.network.distribution=lattice", "train.network.noise_latent_dim=16"],
         ["train.network.distribution=sigmoid"],
         ["train.network.distribution=synergy", "train.symmetry.augmentation=true"],
+        ["train.network.distribution=synergy", "train.network.muscle_residual=0.1"],
         ["train.symmetry.augmentation=true", "train.symmetry.mirror_loss=0.5"],
     ],
-    ids=["gaussian", "heteroscedastic", "beta", "beta_low", "correlated", "lattice", "sigmoid", "synergy", "symmetry"],
+    ids=[
+        "gaussian", "heteroscedastic", "beta", "beta_low", "correlated", "lattice", "sigmoid", "synergy",
+        "synergy_residual", "symmetry",
+    ],
 )  # fmt: skip
 def test_each_lever_trains_checkpoints_and_resumes(levers, small_basis_file, tmp_path):
     cfg = load("default", [*TINY, f"design.basis={small_basis_file}", *levers])
@@ -438,6 +481,7 @@ def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys
         ("train.ppo.schedule=cosine", "train.ppo.schedule"),
         ("train.network.distribution=synergy train.network.muscle_groups=7", "train.network.muscle_groups"),
         ("train.network.muscle_groups=81", "train.network.muscle_groups"),
+        ("train.network.muscle_residual=0.1", "train.network.muscle_residual"),
         ("train.assist.strength=-1", "train.assist.strength"),
     ],
 )

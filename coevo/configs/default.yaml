@@ -68,6 +68,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     noise_synergies: 8
     noise_latent_dim: 128        # lattice: size of the actor's latent the noise is drawn in
     muscle_groups: 40            # synergy: groups of muscles whose lengths move together (half per leg)
+    muscle_residual: 0.0         # synergy: bound of each muscle's offset from its group, std of its own noise
     beta_init_mean: null         # beta: the mean excitation every muscle starts at (null: rsl-rl's, ~0.5)
     obs_normalization: true
   ppo:

@@ -39,6 +39,8 @@ CLASSES = {
     "sigmoid": "coevo.rl.exploration:SigmoidGaussianDistribution",
     "synergy": "coevo.rl.exploration:SynergyGaussianDistribution",
 }
+#: ``synergy`` with ``train.network.muscle_residual`` > 0.
+RESIDUAL_SYNERGY = "coevo.rl.exploration:ResidualSynergyDistribution"
 
 
 @functools.cache
@@ -64,6 +66,8 @@ def distribution_cfg(net: NetworkConfig) -> dict[str, Any]:
             cfg["std_range"] = (1e-6, net.noise_std_max)  # rsl-rl clamps the std into this range
     if net.distribution == "synergy":
         cfg["groups"] = list(myoleg_synergies(net.muscle_groups))
+        if net.muscle_residual > 0:
+            cfg.update(class_name=RESIDUAL_SYNERGY, residual=net.muscle_residual)
     elif net.distribution == "lattice":
         cfg.update(
             latent_dim=net.noise_latent_dim,
@@ -244,6 +248,117 @@ class SynergyGaussianDistribution(GaussianDistribution):
     def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
         """The group Gaussian's log-density at the action's group excitations."""
         return self._distribution.log_prob(outputs[..., self.first_member]).sum(dim=-1)  # type: ignore[union-attr]
+
+
+class _GroupPlusResidual(nn.Module):
+    """Group means and per-muscle offsets → muscle means (export-friendly)."""
+
+    def __init__(self, group_of: torch.Tensor, bound: float) -> None:
+        super().__init__()
+        self.register_buffer("group_of", group_of.clone())
+        self.n_groups = int(group_of.max()) + 1
+        self.bound = bound
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x[..., : self.n_groups][..., self.group_of] + self.bound * torch.tanh(x[..., self.n_groups :])
+
+
+class ResidualSynergyDistribution(SynergyGaussianDistribution):
+    """Muscle synergies with a small per-muscle residual: each muscle may leave its group's excitation a little.
+
+    DynSyn (He et al. 2024) lets each muscle weigh its group's excitation by a state-dependent ±10 %; here, additively,
+    the actor's MLP outputs the group means and one offset per muscle, and with ``r = residual``
+
+        a_m = μ_g(m) + r tanh(δ_m) + σ_g(m) ε_g(m) + r ε_m,    so    a ~ N(μ, P diag(σ_g²) Pᵀ + r² I)
+
+    with ``P`` the fixed group membership. The offsets' weights start at zero, so the policy starts as the pure
+    synergy one; the group stds are learned as there (and capped by ``std_range``), the muscles' own noise stays at
+    ``r``, out of the entropy bonus's reach. The covariance is block-diagonal by group, each block ``r² I + σ_g² 11ᵀ``,
+    so PPO's log-probability and entropy are exact in closed form (matrix determinant lemma, Sherman–Morrison).
+    """
+
+    def __init__(
+        self, output_dim: int, groups: Sequence[int], init_std: float = 1.0, residual: float = 0.1, **kwargs: Any
+    ) -> None:
+        """``residual`` r > 0: the bound of each muscle's mean offset and the std of its own noise."""
+        super().__init__(output_dim, groups, init_std=init_std, **kwargs)
+        if not residual > 0:
+            raise ValueError(f"residual must be positive, got {residual}")
+        self.residual = float(residual)
+        self.register_buffer("group_size", torch.bincount(self.group_of).to(torch.get_default_dtype()))
+        self._mean: torch.Tensor | None = None
+
+    def update(self, mlp_output: torch.Tensor) -> None:
+        """The group Gaussian from the first outputs, the muscle means with their bounded offsets."""
+        n = self.first_member.numel()
+        super().update(mlp_output[..., :n])
+        self._mean = mlp_output[..., :n][..., self.group_of] + self.residual * torch.tanh(mlp_output[..., n:])
+
+    def init_mlp_weights(self, mlp: nn.Module) -> None:
+        """The offsets start at zero: the policy starts as the pure synergy one."""
+        last = [m for m in mlp.modules() if isinstance(m, nn.Linear)][-1]
+        with torch.no_grad():
+            last.weight[self.first_member.numel() :].zero_()
+            last.bias[self.first_member.numel() :].zero_()
+
+    def _group_var(self) -> torch.Tensor:
+        return self._distribution.stddev**2  # type: ignore[union-attr]
+
+    def sample(self) -> torch.Tensor:
+        """Group noise broadcast to the muscles, plus each muscle's own."""
+        group_noise = self._distribution.sample() - self._distribution.mean  # type: ignore[union-attr]
+        return self._mean + group_noise[..., self.group_of] + self.residual * torch.randn_like(self._mean)
+
+    def deterministic_output(self, mlp_output: torch.Tensor) -> torch.Tensor:
+        """Each muscle's mean: its group's plus its bounded offset."""
+        n = self.first_member.numel()
+        return mlp_output[..., :n][..., self.group_of] + self.residual * torch.tanh(mlp_output[..., n:])
+
+    def as_deterministic_output_module(self) -> nn.Module:
+        """The composition, for export."""
+        return _GroupPlusResidual(self.group_of, self.residual)
+
+    @property
+    def input_dim(self) -> int:
+        """The actor's MLP outputs the group means, then the muscles' offsets."""
+        return self.first_member.numel() + self.output_dim
+
+    @property
+    def mean(self) -> torch.Tensor:
+        """Each muscle's mean excitation."""
+        return self._mean
+
+    @property
+    def std(self) -> torch.Tensor:
+        """Each muscle's marginal std, √(σ_g² + r²)."""
+        return (self._group_var()[..., self.group_of] + self.residual**2).sqrt().expand_as(self._mean)
+
+    @property
+    def params(self) -> tuple[torch.Tensor, ...]:
+        """(mean, marginal std) per muscle: what the rollout storage keeps."""
+        return (self.mean, self.std)
+
+    def _half_logdet(self) -> torch.Tensor:
+        r2 = self.residual**2
+        return 0.5 * (self.output_dim * math.log(r2) + torch.log1p(self.group_size * self._group_var() / r2).sum(-1))
+
+    @property
+    def entropy(self) -> torch.Tensor:
+        """The block-diagonal Gaussian's entropy."""
+        value = self._half_logdet() + 0.5 * self.output_dim * (1.0 + math.log(2 * math.pi))
+        return value.expand(self._mean.shape[:-1])
+
+    def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+        """The exact log-density: per group block, Σ⁻¹ = (I − σ_g² 11ᵀ / (r² + n_g σ_g²)) / r²."""
+        r2, var = self.residual**2, self._group_var()
+        x = outputs - self._mean
+        sums = torch.zeros(*x.shape[:-1], self.group_size.numel(), dtype=x.dtype).index_add_(-1, self.group_of, x)
+        quad = ((x**2).sum(-1) - (var / (r2 + self.group_size * var) * sums**2).sum(-1)) / r2
+        return -0.5 * quad - self._half_logdet() - 0.5 * self.output_dim * math.log(2 * math.pi)
+
+    def kl_divergence(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """KL between the products of the marginals (what the storage keeps): only the adaptive schedule reads it."""
+        return GaussianDistribution.kl_divergence(self, old_params, new_params)
 
 
 def ar1_step(x: torch.Tensor | None, shape: tuple[int, ...], rho: float) -> torch.Tensor:
