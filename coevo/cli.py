@@ -535,7 +535,7 @@ def _body_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "checkpoint",
         help="a checkpoint file, a run folder (its newest checkpoint; a sweep's shared/), or a shipped controller "
-        "by name (coevo/models/: sde, fixed)",
+        "by name (coevo/models/: sde, fixed; sde-gaussian, fixed-gaussian from before synergies)",
     )
     p.add_argument("--design", help="JSON file with 'z' (learned_design.json, best_design.json) or per-muscle "
                    "'triads'; eval: 'policy', the design policy's mean body at each episode's start state")  # fmt: skip

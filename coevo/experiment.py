@@ -33,7 +33,7 @@ class NetworkConfig:
     activation: str = option("elu", "hidden activation", choices=("elu", "relu", "tanh", "selu", "lrelu"))
     distribution: Literal["gaussian", "heteroscedastic", "beta", "correlated", "lattice", "sigmoid", "synergy"] = (
         option(
-            "gaussian",
+            "synergy",
             "action distribution: gaussian (state-independent std), heteroscedastic (state-dependent std), beta "
             "(samples inside [0, 1], never clipped), correlated (Gaussian noise correlated across muscles and in time "
             "through random synergies), lattice (noise in the actor's latent, mapped to the muscles by its last "

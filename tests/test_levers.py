@@ -481,12 +481,13 @@ def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys
         ("train.ppo.schedule=cosine", "train.ppo.schedule"),
         ("train.network.distribution=synergy train.network.muscle_groups=7", "train.network.muscle_groups"),
         ("train.network.muscle_groups=81", "train.network.muscle_groups"),
-        ("train.network.muscle_residual=0.1", "train.network.muscle_residual"),
+        ("train.network.distribution=gaussian train.network.muscle_residual=0.1", "train.network.muscle_residual"),
         ("train.assist.strength=-1", "train.assist.strength"),
     ],
 )
 def test_a_bad_lever_value_is_a_one_line_error(override, message, capsys):
-    assert main(["train", "--config", "fixed", *(a for o in override.split() for a in ("--set", o))]) == 2
+    budget = ["--set", "train.iterations=1", "--set", "sim.num_envs=2"]  # a value that is not refused fails fast
+    assert main(["train", "--config", "fixed", *budget, *(a for o in override.split() for a in ("--set", o))]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
 
@@ -563,8 +564,10 @@ def test_a_linear_learning_rate_falls_over_the_run_and_a_resumed_run_keeps_it(tm
 # -- the shipped controllers ---------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", ["sde", "fixed"])
-def test_shipped_controllers_load_by_name_with_their_own_basis(name, capsys, tmp_path, monkeypatch):
+@pytest.mark.parametrize(
+    ("name", "method"), [("sde", "sde"), ("fixed", "fixed"), ("sde-gaussian", "sde"), ("fixed-gaussian", "fixed")]
+)
+def test_shipped_controllers_load_by_name_with_their_own_basis(name, method, capsys, tmp_path, monkeypatch):
     from coevo.rl.shipped import manifest, shipped_controllers
 
     monkeypatch.chdir(tmp_path)  # results/ of this test
@@ -572,10 +575,13 @@ def test_shipped_controllers_load_by_name_with_their_own_basis(name, capsys, tmp
 
     assert name in shipped_controllers()
     controller = load_controller(name)
-    assert controller.cfg.train.network.distribution == "gaussian"  # the default it was trained with
+    if name == method:  # made with today's default networks, so a default sweep fine-tunes it
+        assert controller.cfg.train.network == load("default" if method == "sde" else method).train.network
+    else:  # the controllers shipped before synergies became the default
+        assert controller.cfg.train.network.distribution == "gaussian"
     if controller.space.dim:
         assert controller.cfg.design.basis.endswith(f"models/{name}/basis.npz")
-    assert manifest(name)["method"] == name
+    assert manifest(name)["method"] == method
     assert main(["eval", name, "--episodes", "1", "--json"]) == 0
     assert '"return_mean"' in capsys.readouterr().out
     # The evaluation is recorded in the user's results, never inside the package.
@@ -609,6 +615,9 @@ def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():
     assert fitting_controller(run_meta(fixed, design_space(fixed))) == shipped_controllers()["fixed"]
     other_net = load("fixed", ["train.network.actor_hidden=[64]"])
     assert fitting_controller(run_meta(other_net, design_space(other_net))) is None
+    # The networks decide between controllers of one method: a Gaussian config gets the Gaussian one.
+    gaussian = load("default", [f"design.basis={sde / 'basis.npz'}", "train.network.distribution=gaussian"])
+    assert fitting_controller(run_meta(gaussian, design_space(gaussian))) == shipped_controllers()["sde-gaussian"]
     direct = load("direct")
     assert fitting_controller(run_meta(direct, design_space(direct))) is None  # no direct controller shipped
 

@@ -453,16 +453,15 @@ def test_a_candidate_is_evaluated_once_where_every_episode_is_the_same():
     assert eval_episodes(load("default", ["terrain=walk", "task.random_start=true"])) == 8
     assert eval_episodes(load("default", ["terrain=walk", "sweep.eval_policy=sampled"])) == 8
     assert eval_episodes(load("default", ["terrain=walk", "sweep.eval_policy=expected"])) == 1
-    # Why one is exact on walk and stair: a deterministic policy runs the same episode whatever the seed.
+    # Why one is enough on walk and stair: a deterministic policy runs the same episode whatever the seed. (A batch's
+    # rows may still part by the rounding of batched matrix products, README "A deterministic episode is not one
+    # number", so the seeds are compared at equal batch sizes.)
     ctl = load_controller("sde")
     triads = ctl.space.decode(ctl.default_z()).triads
     for terrain, policy in (("walk", "mean"), ("stair", "mean"), ("walk", "expected")):
-        many = evaluate(ctl, triads, terrain, episodes=3, seed=0, policy=policy)
-        assert np.ptp([e["return"] for e in many["per_episode"]]) < 1e-6 * abs(many["return_mean"])
-        # (to float precision: the policy runs batched over 3 envs or over 1)
-        assert evaluate(ctl, triads, terrain, episodes=1, seed=40, policy=policy)["return_mean"] == pytest.approx(
-            many["return_mean"]
-        )
+        for episodes in (1, 3):
+            a, b = (evaluate(ctl, triads, terrain, episodes=episodes, seed=s, policy=policy) for s in (0, 40))
+            assert [e["return"] for e in a["per_episode"]] == [e["return"] for e in b["per_episode"]]
     rough = evaluate(ctl, triads, "rough", episodes=3, seed=0)
     assert len({e["return"] for e in rough["per_episode"]}) == 3
 

@@ -563,30 +563,35 @@ def test_train_init_starts_a_new_run_from_a_controller(small_basis_file, tmp_pat
         train(tiny("fixed", small_basis_file, f"train.init={tmp_path / 'a'}"), tmp_path / "d")
 
 
+#: A run continuing the sde controller shipped before synergies became the default, in the settings it was made with.
+GAUSSIAN_SDE = [
+    "train.init=sde-gaussian", "train.network.distribution=gaussian", "train.design_policy.distribution=clipped"
+]  # fmt: skip
+
+
 def test_train_init_takes_a_controller_made_before_newer_network_keys(tmp_path):
-    """The shipped sde checkpoint predates keys such as noise_latent_dim: they read as their defaults, not as a
-    difference from this run's networks."""
+    """The Gaussian sde checkpoint shipped before synergies predates keys such as noise_latent_dim: they read as their
+    defaults, not as a difference from this run's networks."""
     from coevo.rl.shipped import shipped_controllers
 
     cfg = load("default", ["sim.num_envs=4", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
-                           "train.iterations=1", "train.design_policy.distribution=clipped", "train.init=sde",
-                           f"design.basis={shipped_controllers()['sde'] / 'basis.npz'}"])  # fmt: skip
+                           "train.iterations=1", *GAUSSIAN_SDE,
+                           f"design.basis={shipped_controllers()['sde-gaussian'] / 'basis.npz'}"])  # fmt: skip
     out = train(cfg, tmp_path / "s")
     assert out["env_steps"] == 32
 
 
 def test_train_init_may_cap_the_noise_of_a_controller_made_without_a_cap(tmp_path):
-    """noise_std_max holds no weights, so a run started from the shipped sde (made uncapped, its learned std ~1.4)
-    may set it: the learned std comes over as it was and the policy's noise is read through the cap."""
+    """noise_std_max holds no weights, so a run started from the shipped Gaussian sde (made uncapped, its learned std
+    ~1.4) may set it: the learned std comes over as it was and the policy's noise is read through the cap."""
     from coevo.rl.shipped import shipped_controllers
 
-    shipped = checkpoint.read(shipped_controllers()["sde"] / "model_976.pt")["actor_state_dict"]
+    shipped = checkpoint.read(shipped_controllers()["sde-gaussian"] / "model_976.pt")["actor_state_dict"]
     learned = next(v for k, v in shipped.items() if k.endswith("std_param"))
     assert float(learned.mean()) > 1.0  # the premise: uncapped, the shipped noise grew past the cap used here
     cfg = load("default", ["sim.num_envs=4", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
-                           "train.iterations=2", "train.design_policy.distribution=clipped", "train.init=sde",
-                           "train.network.noise_std_max=1.0",
-                           f"design.basis={shipped_controllers()['sde'] / 'basis.npz'}"])  # fmt: skip
+                           "train.iterations=2", *GAUSSIAN_SDE, "train.network.noise_std_max=1.0",
+                           f"design.basis={shipped_controllers()['sde-gaussian'] / 'basis.npz'}"])  # fmt: skip
     train(cfg, tmp_path / "s")
     table = store.load(tmp_path / "s", "training")
     assert (table.action_std <= 1.0 + 1e-6).all()
@@ -600,7 +605,7 @@ def test_a_design_policy_made_from_one_start_continues_from_random_starts(tmp_pa
     from coevo.rl.shipped import shipped_controllers
 
     cfg = load("default", ["sim.num_envs=8", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
-                           "train.iterations=3", "train.design_policy.distribution=clipped", "train.init=sde",
+                           "train.iterations=3", "train.init=sde",
                            "train.design_policy.min_episodes=1", "task.random_start=true",
                            f"design.basis={shipped_controllers()['sde'] / 'basis.npz'}"])  # fmt: skip
     train(cfg, tmp_path / "s")

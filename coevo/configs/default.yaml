@@ -60,7 +60,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     actor_hidden: [256, 256]
     critic_hidden: [256, 256]
     activation: elu
-    distribution: gaussian       # gaussian | heteroscedastic | beta | correlated | lattice | sigmoid | synergy
+    distribution: synergy        # synergy | gaussian | heteroscedastic | beta | correlated | lattice | sigmoid
     init_noise_std: 0.5
     noise_std_max: null          # cap on the learned std (gaussian, correlated, sigmoid, synergy; null: none)
     noise_time_correlation: 0.9  # correlated: AR(1) coefficient per control step (0.9: ~10 steps, 0.1 s)

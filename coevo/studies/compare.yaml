@@ -28,8 +28,7 @@ grids:
       terrain: [walk, stair]
       train.seed: [0, 1, 2]
     set:
-      train.init: sde  # the start controller's design policy was trained clipped: it continues as it was made
-      train.design_policy.distribution: clipped
+      train.init: sde  # SDE continues the start controller and its design policy
   - name: cma
     kind: sweep
     prefix: cma-

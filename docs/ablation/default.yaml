@@ -1,3 +1,4 @@
-# Ablation: the shipped default (Gaussian noise, fixed lr 3e-4, unclipped value loss) on the fixed body.
+# Ablation: the shipped default (muscle synergies since their 3 M runs; rsl-rl's Gaussian before), fixed lr 3e-4,
+# unclipped value loss, on the fixed body.
 design: {space: fixed}
 sim: {threads: 1}
