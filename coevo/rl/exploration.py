@@ -274,7 +274,9 @@ class ResidualSynergyDistribution(SynergyGaussianDistribution):
     with ``P`` the fixed group membership. The offsets' weights start at zero, so the policy starts as the pure
     synergy one; the group stds are learned as there (and capped by ``std_range``), the muscles' own noise stays at
     ``r``, out of the entropy bonus's reach. The covariance is block-diagonal by group, each block ``r² I + σ_g² 11ᵀ``,
-    so PPO's log-probability and entropy are exact in closed form (matrix determinant lemma, Sherman–Morrison).
+    so PPO's log-probability and entropy are exact in closed form (matrix determinant lemma, Sherman–Morrison). The KL
+    (only the adaptive schedule reads it) is the inherited Gaussian one, between the products of the marginals that
+    ``params`` hands the storage.
     """
 
     def __init__(
@@ -290,9 +292,8 @@ class ResidualSynergyDistribution(SynergyGaussianDistribution):
 
     def update(self, mlp_output: torch.Tensor) -> None:
         """The group Gaussian from the first outputs, the muscle means with their bounded offsets."""
-        n = self.first_member.numel()
-        super().update(mlp_output[..., :n])
-        self._mean = mlp_output[..., :n][..., self.group_of] + self.residual * torch.tanh(mlp_output[..., n:])
+        super().update(mlp_output[..., : self.first_member.numel()])
+        self._mean = self.deterministic_output(mlp_output)
 
     def init_mlp_weights(self, mlp: nn.Module) -> None:
         """The offsets start at zero: the policy starts as the pure synergy one."""
@@ -355,10 +356,6 @@ class ResidualSynergyDistribution(SynergyGaussianDistribution):
         sums = torch.zeros(*x.shape[:-1], self.group_size.numel(), dtype=x.dtype).index_add_(-1, self.group_of, x)
         quad = ((x**2).sum(-1) - (var / (r2 + self.group_size * var) * sums**2).sum(-1)) / r2
         return -0.5 * quad - self._half_logdet() - 0.5 * self.output_dim * math.log(2 * math.pi)
-
-    def kl_divergence(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> torch.Tensor:
-        """KL between the products of the marginals (what the storage keeps): only the adaptive schedule reads it."""
-        return GaussianDistribution.kl_divergence(self, old_params, new_params)
 
 
 def ar1_step(x: torch.Tensor | None, shape: tuple[int, ...], rho: float) -> torch.Tensor:
