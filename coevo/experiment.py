@@ -316,11 +316,25 @@ class SweepConfig:
         "no extra evaluation of the incumbent), or fresh ones each generation that no fitness uses (both controllers "
         "evaluated anew on every check body, so the incumbent is never selected on the starts that score it)",
     )
+    check_own_body: bool = option(
+        True,
+        "update checked: whether the best candidate's own body counts in the check; its figure there is the fitness "
+        "it was picked for, the generation's highest, so it leans the check towards adopting (false: the other "
+        "check bodies only)",
+    )
     workers: int = option(2, "Ray actors living for the whole sweep", ge=1)
     worker_cpus: int = option(1, "CPUs each worker takes (its sim threads and torch threads)", ge=1)
     worker_envs: int = option(16, "envs of each worker's VecEnv during fine-tuning", ge=1)
     attempts: int = option(2, "tries per candidate when its worker dies, before it is recorded failed", ge=1)
     experiment: str | None = option(None, "results/<experiment>/<run>/ (default: sweep-<method>)")
+
+    def validate(self, prefix: str = "") -> None:
+        """Cross-field checks."""
+        if not self.check_own_body and self.check_bodies == 1:
+            raise ConfigError(
+                f"config key '{prefix}.check_bodies': 1 leaves no body to check on with check_own_body false "
+                "(the one body is the candidate's own); use 2 or more, or null"
+            )
 
 
 @dataclass(frozen=True)

@@ -420,6 +420,36 @@ def test_a_check_from_fresh_seeds_evaluates_both_controllers_anew(small_basis_fi
     assert check["fresh"] > check["fitness"] > 0
 
 
+def test_a_check_without_the_own_body_leaves_out_the_figure_the_candidate_was_picked_for(small_basis_file, tmp_path):
+    gens, cands = {}, {}
+    for own in ("true", "false"):
+        sweep(tiny(small_basis_file, "sweep.update=checked", f"sweep.check_own_body={own}"), tmp_path / own)
+        gens[own] = load_table(tmp_path / own, "generations").sort_values("generation")
+        cands[own] = load_table(tmp_path / own, "candidates")
+    for own, g in gens.items():
+        for _, row in g.iterrows():
+            c = cands[own][cands[own].generation == row.generation]
+            others = c.drop(c.fitness.idxmax())
+            counted = c if own == "true" else others
+            assert row.check_incumbent == pytest.approx(counted.return_before.mean()), own
+            assert row.accepted == (row.check_candidate >= row.check_incumbent)
+    # Generation 0 is the same sweep either way: the full check is the reduced one plus the best fitness itself.
+    c0 = cands["true"].query("generation == 0")
+    assert c0.fitness.tolist() == cands["false"].query("generation == 0").fitness.tolist()
+    full, reduced = gens["true"].iloc[0], gens["false"].iloc[0]
+    n = len(c0)
+    assert n * full.check_candidate == pytest.approx(c0.fitness.max() + (n - 1) * reduced.check_candidate)
+
+
+def test_a_check_on_the_own_body_alone_is_refused():
+    from coevo.config import ConfigError
+
+    with pytest.raises(ConfigError, match="check_bodies.*check_own_body") as err:
+        load("default", ["sweep.check_own_body=false", "sweep.check_bodies=1"])
+    assert "\n" not in str(err.value)
+    load("default", ["sweep.check_own_body=false", "sweep.check_bodies=2"])  # one body besides its own is enough
+
+
 @pytest.mark.parametrize(
     ("setting", "message"),
     [

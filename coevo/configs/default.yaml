@@ -130,6 +130,7 @@ sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fin
   eval_policy: mean    # mean | sampled | expected: what a candidate's evaluation runs
   update: checked      # frozen | best | mean | weighted | checked (README: the sweep's inner loop)
   check_bodies: null   # checked: the generation's best bodies the incumbent and the best candidate are compared on (null: all)
+  check_own_body: true # checked: the best candidate's own body (its fitness, the one it was picked for) counts in the check
   check_seeds: fitness # fitness | fresh: the starts the check compares the two controllers from
   workers: 2
   worker_cpus: 1

@@ -341,7 +341,7 @@ def sweep(
                 fresh = sw.check_seeds == "fresh"
                 check, check_steps, interrupted = _checked(done, zs, check_seeds(sw.seed, g) if fresh else eval_seed,
                                                            workers, sw.check_bodies, sw.attempts,
-                                                           ref if fresh else None)  # fmt: skip
+                                                           ref if fresh else None, sw.check_own_body)  # fmt: skip
                 if interrupted:  # the generation is redone on resume, its candidate rows replaced
                     break
             # A rejected check keeps the incumbent; the generation's best design is tracked all the same.
@@ -440,20 +440,26 @@ def _checked(
     bodies: int | None,
     attempts: int,
     incumbent_ref: Any = None,
+    own_body: bool = True,
 ) -> tuple[dict[str, Any], int, bool]:
     """Update rule ``checked``: whether the best candidate's weights beat the incumbent on the best bodies.
 
     Both are compared on the same bodies, seeds and episodes. Without ``incumbent_ref`` the seeds are the
     fitness's: the incumbent's figures are the candidates' ``return_before`` (it was evaluated on each body before
     fine-tuning), the best candidate's its own fitness plus an evaluation on each other elite body. With it (the
-    incumbent's weights, ``check_seeds: fresh``) both are evaluated anew on every elite body from ``seed``. Returns
-    the figures, the env steps the check took, and whether it was interrupted.
+    incumbent's weights, ``check_seeds: fresh``) both are evaluated anew on every elite body from ``seed``. Without
+    ``own_body`` the best candidate's own body leaves the check: there its figure is the fitness it was picked for as
+    the generation's highest (from the fitness's seeds, or on walk, whose every start is the same, from any), which
+    leans the comparison towards adopting it. Returns the figures, the env steps the check took, and whether it was
+    interrupted.
     """
     import ray
 
     good = sorted((i for i in done if done[i]["status"] != "failed"), key=lambda i: -done[i]["fitness"])
     elite = good[:bodies]  # bodies None: every body of the generation
     best = elite[0]
+    if not own_body:
+        elite = elite[1:]  # the config refuses check_bodies 1 here, so one body at least stays
     weights = {"candidate": ray.put(done[best]["weights"])}
     score: dict[tuple[str, int], float] = {}  # (whose weights, body) -> return
     if incumbent_ref is None:  # the fitness's seeds: the candidates' own evaluations already scored these
