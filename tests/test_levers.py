@@ -622,6 +622,26 @@ def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():
     assert fitting_controller(run_meta(direct, design_space(direct))) is None  # no direct controller shipped
 
 
+def test_a_basis_rebuilt_on_another_cpu_is_named_as_why_the_shipped_controller_does_not_fit(tmp_path):
+    from coevo.morphology.spectral import SpectralBasis
+    from coevo.rl.shipped import misfit, shipped_controllers
+    from coevo.rl.train import design_space, run_meta
+
+    sde = shipped_controllers()["sde"]
+    cfg = load("default", [f"design.basis={sde / 'basis.npz'}"])
+    assert misfit(run_meta(cfg, design_space(cfg))) is None  # the shipped basis: sde fits
+    # The same basis but for the last bits of its vectors, as `coevo basis` gives it on another CPU.
+    basis = SpectralBasis.load(sde / "basis.npz")
+    basis.vectors[:, -1] = np.nextafter(basis.vectors[:, -1], 2.0)
+    basis.save(tmp_path / "basis.npz")
+    rebuilt = load("default", [f"design.basis={tmp_path / 'basis.npz'}"])
+    reason = misfit(run_meta(rebuilt, design_space(rebuilt)))
+    assert reason is not None and "the shipped sde" in reason and "another basis" in reason
+    assert "copied from the shipped controllers" in reason and "\n" not in reason
+    other_net = load("fixed", ["train.network.actor_hidden=[64]"])
+    assert misfit(run_meta(other_net, design_space(other_net))) is None  # no controller of these networks
+
+
 def test_an_unknown_controller_name_is_a_one_line_error(capsys):
     assert main(["eval", "walker9000"]) == 2
     err = capsys.readouterr().err.strip()

@@ -150,15 +150,37 @@ def fitting_controller(expected: dict[str, Any]) -> Path | None:
     It fits when it was trained by the same method for the same observation layout, design space and basis, with
     the same networks (a config asking for other networks asks for another controller).
     """
-    for folder in shipped_controllers().values():
+    return _fit(expected)[0]
+
+
+def misfit(expected: dict[str, Any]) -> str | None:
+    """Why no shipped controller of ``expected``'s method and networks fits it (None: one fits, or none is theirs).
+
+    Where the cause is the basis, the reason says what to do: a basis rebuilt on this machine is not the shipped one.
+    """
+    folder, reason = _fit(expected)
+    if folder is not None or reason is None:
+        return None
+    if "another basis" in reason:
+        reason += (
+            " (`coevo basis` rebuilt the configured basis here, and another CPU rounds it differently: remove the"
+            " file and a missing basis is copied from the shipped controllers, or set sweep.controller)"
+        )
+    return reason
+
+
+def _fit(expected: dict[str, Any]) -> tuple[Path | None, str | None]:
+    reason = None
+    for name, folder in shipped_controllers().items():
         meta = checkpoint.read(folder)["coevo"]["meta"]
         if meta.get("method") != expected.get("method"):
             continue
         if checkpoint.stored_train(meta)["network"] != expected["config"]["train"]["network"]:
             continue
         try:
-            checkpoint.check_compatible(meta, expected)
-        except checkpoint.CheckpointError:
+            checkpoint.check_compatible(meta, expected, path=f"the shipped {name}")
+        except checkpoint.CheckpointError as err:
+            reason = reason or str(err)
             continue
-        return folder
-    return None
+        return folder, None
+    return None, reason

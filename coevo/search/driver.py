@@ -39,7 +39,7 @@ from coevo.morphology.spaces import DesignSpace, latent_from_file
 from coevo.results.store import write_part
 from coevo.rl import checkpoint
 from coevo.rl.evaluate import build_models
-from coevo.rl.shipped import fitting_controller
+from coevo.rl.shipped import fitting_controller, misfit
 from coevo.rl.train import (
     code_version,
     config_hash,
@@ -76,11 +76,14 @@ def _controller(
     sw = cfg.sweep
     path = sw.controller
     if path is None:
-        shipped = fitting_controller(run_meta(cfg, design_space(cfg)))
+        expected = run_meta(cfg, design_space(cfg))
+        shipped = fitting_controller(expected)
         if shipped is not None:
             path = str(shipped)
             if stream:
                 stream.write(f"sweep: fine-tuning the shipped {shipped.name} controller ({shipped})\n")
+        elif stream and (reason := misfit(expected)):
+            stream.write(f"sweep: no shipped controller fits: {reason}\n")
     if path is None and sw.pretrain_iterations:
         # rsl-rl trains into a local folder: on object storage the controller run is staged on this node's disk
         # (what an earlier, interrupted driver stored is fetched first) and stored back when it is complete.
