@@ -677,7 +677,10 @@ def test_coevo_basis_rebuilds_the_shipped_basis_and_a_missing_one_is_the_shipped
 
     shipped = shipped_controllers()["sde"] / "basis.npz"
     # Recomputed: the same sampling bit for bit; the PCA to LAPACK's rounding, which differs between CPUs.
-    assert main(["basis", "--out", str(tmp_path / "a"), "--json"]) == 0
+    assert main(["basis", "--out", str(tmp_path / "a")]) == 0
+    # Where this CPU's rounding made another file, coevo basis says the shipped controllers will not fit it.
+    differs = (tmp_path / "a" / "basis.npz").read_bytes() != shipped.read_bytes()
+    assert ("differs from the shipped controllers' basis" in capsys.readouterr().err) == differs
     rebuilt, ours = SpectralBasis.load(tmp_path / "a" / "basis.npz"), SpectralBasis.load(shipped)
     assert rebuilt.settings == ours.settings
     np.testing.assert_array_equal(rebuilt.mean, ours.mean)

@@ -140,6 +140,15 @@ def make_basis(cfg: BasisConfig, path: Path, prefer_shipped: bool, stream: TextI
         stream.write(f"building it (coevo basis, {cfg.samples} samples)\n")
     basis = compute_basis(load_model(), cfg, MODEL_FILE, progress=stream is not None)
     basis.save(path)
+    reference = shipped_basis(cfg)
+    if stream is not None and reference is not None and reference.read_bytes() != path.read_bytes():
+        # Runs name their basis by SHA-256: a rebuild that differs in the last bits is another basis to them.
+        diff = float(np.abs(SpectralBasis.load(reference).vectors - basis.vectors).max())
+        stream.write(
+            f"note: {path} differs from the shipped controllers' basis of these settings (this CPU rounds it "
+            f"otherwise: max |difference| {diff:.1e} in its vectors), so the shipped controllers do not fit it; "
+            f"without the file, `coevo basis --if-missing` and every run copy theirs\n"
+        )
     return basis
 
 
