@@ -480,6 +480,18 @@ def cmd_final(args: argparse.Namespace) -> None:
     _emit(args, row, describe(row))
 
 
+def cmd_replay(args: argparse.Namespace) -> None:
+    """A sweep's candidate bodies under one frozen controller: how much its generation means move with bodies alone."""
+    from coevo.search.replay import describe, replay, replay_summary
+
+    table = replay(args.sweep, args.controller, args.generations, stream=sys.stderr)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        table.to_parquet(args.out, index=False)
+    summary = replay_summary(table)
+    _emit(args, summary, describe(summary))
+
+
 def cmd_study(args: argparse.Namespace) -> None:
     """A grid of training runs and sweeps as Ray tasks into one results root: progress on stderr, summary on stdout."""
     from coevo.search.study import study_command
@@ -609,6 +621,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--label", help="the entrant's name in the finals table (default: <kind>-<method>[-mean])")
     p.add_argument("--out", default="results/final", help="folder of the finals table (a path or URI)")
+
+    p = add("replay", cmd_replay, "a sweep's candidate bodies under one frozen controller (the bodies' share of its "
+            "generation means)")  # fmt: skip
+    _common(p, config=False)
+    p.add_argument("sweep", help="a sweep folder")
+    p.add_argument("--controller", required=True, help="the frozen controller: a checkpoint, run folder or shipped "
+                   "name (the sweep's start controller replays its generation 0's return_before)")  # fmt: skip
+    p.add_argument("--generations", type=int, help="replay only the first N generations")
+    p.add_argument("--out", help="write the rows (one per body) to this Parquet file")
 
     p = add("study", cmd_study, "a grid of training runs and sweeps (a study file) as Ray tasks, resumable")
     p.add_argument(

@@ -9,6 +9,7 @@ import threading
 import time
 
 import numpy as np
+import pandas as pd
 import psutil
 import pytest
 
@@ -520,3 +521,44 @@ def test_a_candidates_figures_are_its_seeds_not_its_workers_history(small_basis_
         used.close()
         fresh.close()
     assert first["platform"] == host_platform() and "numpy" in first["platform"] and "torch" in first["platform"]
+
+
+def test_replay_of_a_frozen_sweep_under_its_start_controller_repeats_every_return_before(
+    small_basis_file, tmp_path, capsys
+):
+    from coevo.search.replay import replay, replay_summary
+
+    run = tmp_path / "frozen"
+    sweep(tiny(small_basis_file, "sweep.update=frozen"), run)
+    table = replay(run, run / "controller", stream=None)
+    cand = load_table(run, "candidates")
+    assert len(table) == len(cand) == 2 * 3
+    # The shared controller never changed, and each body meets its candidate's own starts: the same returns.
+    assert table.frozen.tolist() == table.return_before.tolist()
+    assert table.fitness.tolist() != table.frozen.tolist()  # fine-tuning moved the candidates' own figures
+    summary = replay_summary(table)
+    assert summary["per_generation"]["frozen"] == pytest.approx(summary["per_generation"]["return_before"])
+    assert summary["frozen_sd_within_generation"] == pytest.approx(
+        table.groupby("generation").frozen.std(ddof=1).mean()
+    )
+    # The verb: one generation, the rows to Parquet, the summary as JSON.
+    out = tmp_path / "replay.parquet"
+    assert main(["replay", str(run), "--controller", str(run / "controller"), "--generations", "1",
+                 "--out", str(out), "--json"]) == 0  # fmt: skip
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["generations"] == 1 and figures["bodies"] == 3
+    assert pd.read_parquet(out).frozen.tolist() == table.frozen[:3].tolist()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [(["--generations", "0"], "--generations"), ([], "not a sweep folder")],
+)
+def test_a_bad_replay_is_a_one_line_error(tmp_path, capsys, args, message):
+    folder = tmp_path / "nothing"
+    folder.mkdir()
+    if args:  # a folder that is a sweep's, to reach the argument's check
+        (folder / "config.yaml").write_text("{}\n")
+    assert main(["replay", str(folder), "--controller", "sde", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
