@@ -482,7 +482,7 @@ def cmd_final(args: argparse.Namespace) -> None:
 
 def cmd_replay(args: argparse.Namespace) -> None:
     """A sweep's candidate bodies under one frozen controller: how much its generation means move with bodies alone."""
-    from coevo.search.replay import describe, replay, replay_summary
+    from coevo.analysis.replay import describe, replay, replay_summary
 
     table = replay(args.sweep, args.controller, args.generations, stream=sys.stderr)
     if args.out:

@@ -526,7 +526,7 @@ def test_a_candidates_figures_are_its_seeds_not_its_workers_history(small_basis_
 def test_replay_of_a_frozen_sweep_under_its_start_controller_repeats_every_return_before(
     small_basis_file, tmp_path, capsys
 ):
-    from coevo.search.replay import replay, replay_summary
+    from coevo.analysis.replay import replay, replay_summary
 
     run = tmp_path / "frozen"
     sweep(tiny(small_basis_file, "sweep.update=frozen"), run)
