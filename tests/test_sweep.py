@@ -538,6 +538,7 @@ def test_replay_of_a_frozen_sweep_under_its_start_controller_repeats_every_retur
     assert table.fitness.tolist() != table.frozen.tolist()  # fine-tuning moved the candidates' own figures
     summary = replay_summary(table)
     assert summary["per_generation"]["frozen"] == pytest.approx(summary["per_generation"]["return_before"])
+    assert summary["edge_min"] == summary["edge_mean"] == 0.0  # no update: never above or below the frozen one
     assert summary["frozen_sd_within_generation"] == pytest.approx(
         table.groupby("generation").frozen.std(ddof=1).mean()
     )

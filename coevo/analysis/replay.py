@@ -84,13 +84,15 @@ def replay_summary(table: pd.DataFrame) -> dict[str, Any]:
     """Per generation the mean of each column, the collapse ratio of each, and the bodies' spread when frozen.
 
     The spread is the frozen controller's, within a generation (sd over its bodies) and between generations (sd of
-    the generation means).
+    the generation means). ``edge`` is the sweep's ``return_before`` minus ``frozen`` per generation: how far the
+    shared controller the generation started from is above (or below) the frozen one on the bodies being sampled.
     """
     means = table.groupby("generation")[["frozen", "return_before", "fitness"]].mean().reset_index()
 
     def ratio(col: str) -> float:
         return collapse_ratio(means.rename(columns={col: "mean_fitness"})[["generation", "mean_fitness"]])
 
+    means["edge"] = means.return_before - means.frozen  # the shared controller over the frozen one, on these bodies
     within = table.groupby("generation").frozen.std(ddof=1)
     return {
         "controller": table.attrs.get("controller"),
@@ -99,6 +101,8 @@ def replay_summary(table: pd.DataFrame) -> dict[str, Any]:
         "collapse_frozen": ratio("frozen"),
         "collapse_before": ratio("return_before"),
         "collapse_fitness": ratio("fitness"),
+        "edge_mean": float(means.edge.mean()),
+        "edge_min": float(means.edge.min()),
         "frozen_mean": float(means.frozen.mean()),
         "frozen_sd_within_generation": float(within.mean()) if within.notna().any() else math.nan,
         "frozen_sd_of_generation_means": float(means.frozen.std(ddof=1)) if len(means) > 1 else math.nan,
@@ -115,9 +119,12 @@ def describe(summary: dict[str, Any]) -> str:
         f", the sweep's return_before {s['collapse_before']:.3f}, its fitness {s['collapse_fitness']:.3f}",
         f"frozen: mean {s['frozen_mean']:.1f}, sd over a generation's bodies {s['frozen_sd_within_generation']:.1f}, "
         f"sd of the generation means {s['frozen_sd_of_generation_means']:.1f}",
-        f"{'generation':>10}{'frozen':>10}{'before':>10}{'fitness':>10}",
+        f"the sweep's shared controller over the frozen one on the same bodies (return_before - frozen): mean "
+        f"{s['edge_mean']:+.1f}, lowest generation {s['edge_min']:+.1f}",
+        f"{'generation':>10}{'frozen':>10}{'before':>10}{'fitness':>10}{'edge':>10}",
     ]
     g = s["per_generation"]
     for i, gen in enumerate(g["generation"]):
-        lines.append(f"{gen:>10}{g['frozen'][i]:>10.1f}{g['return_before'][i]:>10.1f}{g['fitness'][i]:>10.1f}")
+        lines.append(f"{gen:>10}{g['frozen'][i]:>10.1f}{g['return_before'][i]:>10.1f}{g['fitness'][i]:>10.1f}"
+                     f"{g['edge'][i]:>+10.1f}")  # fmt: skip
     return "\n".join(lines)
