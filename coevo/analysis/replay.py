@@ -44,12 +44,12 @@ def replay(
     Beside it the candidate's ``return_before`` and ``fitness`` as the sweep measured them. ``controller`` is a
     checkpoint, run folder or shipped name; ``generations`` replays only the first that many.
     """
+    if generations is not None and generations < 1:
+        raise InputError(f"--generations must be >= 1, got {generations}")
     run_dir = Location.of(run_dir)
     if not (run_dir / "config.yaml").is_file():
         raise InputError(f"{run_dir}: not a sweep folder (no config.yaml)")
     cfg = with_run_basis(load_config(ExperimentConfig, run_dir / "config.yaml", migrate=upgrade_stored), run_dir)
-    if generations is not None and generations < 1:
-        raise InputError(f"--generations must be >= 1, got {generations}")
     candidates = load_table(run_dir, "candidates")
     candidates = candidates[candidates.status != "failed"].sort_values(["generation", "candidate"])
     if generations is not None:
@@ -76,7 +76,7 @@ def replay(
     finally:
         env.close()
     table = pd.DataFrame(rows)
-    table.attrs["controller"] = controller_name(ctrl.path if Path(str(controller)).exists() else controller)
+    table.attrs["controller"] = controller_name(ctrl.path)  # a shipped one by its name
     return table
 
 

@@ -159,14 +159,7 @@ def misfit(expected: dict[str, Any]) -> str | None:
     Where the cause is the basis, the reason says what to do: a basis rebuilt on this machine is not the shipped one.
     """
     folder, reason = _fit(expected)
-    if folder is not None or reason is None:
-        return None
-    if "another basis" in reason:
-        reason += (
-            " (`coevo basis` rebuilt the configured basis here, and another CPU rounds it differently: remove the"
-            " file and a missing basis is copied from the shipped controllers, or set sweep.controller)"
-        )
-    return reason
+    return None if folder is not None else reason
 
 
 def _fit(expected: dict[str, Any]) -> tuple[Path | None, str | None]:
@@ -180,7 +173,15 @@ def _fit(expected: dict[str, Any]) -> tuple[Path | None, str | None]:
         try:
             checkpoint.check_compatible(meta, expected, path=f"the shipped {name}")
         except checkpoint.CheckpointError as err:
-            reason = reason or str(err)
+            if reason is None:
+                reason = str(err)
+                same = [meta.get(k) == expected.get(k) for k in ("obs_layout", "design_space", "basis_sha256")]
+                if same == [True, True, False]:  # the basis alone (check_compatible names the first difference)
+                    reason += (
+                        " (`coevo basis` rebuilt the configured basis here, and another CPU rounds it differently:"
+                        " remove the file and a missing basis is copied from the shipped controllers, or set"
+                        " sweep.controller)"
+                    )
             continue
         return folder, None
     return None, reason

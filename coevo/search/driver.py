@@ -462,7 +462,9 @@ def _checked(
     elite = good[:bodies]  # bodies None: every body of the generation
     best = elite[0]
     if not own_body:
-        elite = elite[1:]  # the config refuses check_bodies 1 here, so one body at least stays
+        # The config refuses check_bodies 1 here; if failures left the candidate's body alone, nothing is compared
+        # and the incumbent stays (NaN against NaN is no win).
+        elite = elite[1:]
     weights = {"candidate": ray.put(done[best]["weights"])}
     score: dict[tuple[str, int], float] = {}  # (whose weights, body) -> return
     if incumbent_ref is None:  # the fitness's seeds: the candidates' own evaluations already scored these
