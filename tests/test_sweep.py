@@ -558,7 +558,7 @@ def test_replay_of_a_frozen_sweep_under_its_start_controller_repeats_every_retur
 def test_a_bad_replay_is_a_one_line_error(tmp_path, capsys, args, message):
     folder = tmp_path / "nothing"
     folder.mkdir()
-    if args:  # a folder that is a sweep's, to reach the argument's check
+    if args:  # a folder that reads as a sweep's: the bad argument is refused before it is read
         (folder / "config.yaml").write_text("{}\n")
     assert main(["replay", str(folder), "--controller", "sde", *args]) == 2
     err = capsys.readouterr().err.strip()
