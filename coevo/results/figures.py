@@ -315,8 +315,9 @@ def threshold_curves(progress: pd.DataFrame, levels: dict[str, list[float]], pat
         ax.set_ylabel("best return so far")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle("Progress of each search (train: mean training return; sweep: generation mean fitness); "
-                 "dashed: threshold levels", fontsize=9)  # fmt: skip
+    # Two short lines: one panel (a study on one terrain) is 5.2 in wide, and one long line ran off both sides.
+    fig.suptitle("Progress of each search; dashed: threshold levels\n"
+                 "train: mean training return; sweep: generation mean fitness", fontsize=9)  # fmt: skip
     return _save(fig, path)
 
 
