@@ -604,6 +604,21 @@ def test_a_final_from_a_shipped_controller_records_it_by_name(tmp_path):
     assert controller_name(copy) == str(copy)
 
 
+def test_a_final_of_the_start_controllers_own_body_is_the_start_body_not_a_design_policy(tmp_path):
+    """``coevo final sde --controller sde`` is the no-search reference; another controller on that body is not."""
+    from coevo.analysis.comparison import with_entrants
+
+    tiny = ["--iterations", "1", "--episodes", "1", "--set", "sweep.worker_envs=2", "--set", "train.steps_per_env=8",
+            "--set", "task.max_episode_steps=20", "--out", str(tmp_path / "f")]  # fmt: skip
+    assert main(["final", "sde", "--controller", "sde", *tiny]) == 0
+    # The same body fine-tuned from another start controller: a design policy's body, not the start's own.
+    gaussian = ["--set", "train.network.distribution=gaussian", "--set", "train.design_policy.distribution=clipped"]
+    assert main(["final", "sde", "--controller", "sde-gaussian", "--seed", "1", *tiny, *gaussian]) == 0
+    finals = with_entrants(store.load(tmp_path / "f", "finals")).sort_values("seed")
+    assert finals.kind.tolist() == ["start", "train"] and finals.entrant.tolist() == ["start-sde", "train-sde"]
+    assert finals.entrant_name.tolist() == ["start body", "design policy"]
+
+
 def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():
     from coevo.rl.shipped import fitting_controller, shipped_controllers
     from coevo.rl.train import design_space, run_meta

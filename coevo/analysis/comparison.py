@@ -5,8 +5,9 @@ body after the same fine-tuning from the same start controller, with its evaluat
 (``training`` for a ``coevo train`` run, ``generations`` for a sweep) hold how each search progressed.
 
 An *entrant* is a search, named from its row: ``design policy`` (SDE's π(z | s0), a ``coevo train`` run),
-``CMA-ES spectral`` / ``CMA-ES direct`` (a sweep over that space) and ``fixed body`` (a sweep over the fixed space:
-the same inner loop, no search). Its seeds are its runs.
+``CMA-ES spectral`` / ``CMA-ES direct`` (a sweep over that space), ``fixed body`` (a sweep over the fixed space:
+the same inner loop, no search) and ``start body`` (``coevo final`` of the start controller itself: the body every
+search began from, through the same final step). Its seeds are its runs.
 """
 
 from __future__ import annotations
@@ -23,13 +24,15 @@ from coevo.experiment import body_tag
 from coevo.results.figures import ci95, terrain_order
 
 #: How entrants are ordered in tables and figures (others follow, sorted).
-ORDER = ("design policy", "CMA-ES spectral", "CMA-ES direct", "fixed body")
+ORDER = ("design policy", "CMA-ES spectral", "CMA-ES direct", "fixed body", "start body")
 
 
 def entrant_name(kind: str, method: str) -> str:
     """An entrant's name from a finals or runs row's ``kind`` (train | sweep | …) and ``method``."""
     if kind == "train":
         return "design policy" if method == "sde" else f"design policy ({method})"
+    if kind == "start":
+        return "start body"
     if method == "fixed":
         return "fixed body"
     return "CMA-ES spectral" if method == "sde" else f"CMA-ES {method}"

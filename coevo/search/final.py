@@ -53,11 +53,12 @@ class Entrant:
     """An entrant's final body: where it came from, its method, its design space and latent."""
 
     source: str
-    kind: str  # sweep | train | design | unmodified
+    kind: str  # sweep | train | design | unmodified | start (a train source that is the start controller itself)
     method: str
     space: DesignSpace
     z: np.ndarray
     body: str = ""  # a sweep's: best | mean (SWEEP_BODIES)
+    checkpoint: str = ""  # a train source's checkpoint file, to tell whether it is the start controller
 
 
 def entrant(source: str, cfg: ExperimentConfig, body: str = DEFAULT_BODY) -> Entrant:
@@ -99,7 +100,7 @@ def entrant(source: str, cfg: ExperimentConfig, body: str = DEFAULT_BODY) -> Ent
     ctl = load_controller(source)  # a train run or checkpoint (or a shipped controller's name)
     if ctl.space.dim and ctl.design_policy is None:
         raise ConfigError(f"{source}: a checkpoint without a design policy names no body (give its design JSON)")
-    return Entrant(source, "train", method_name(ctl.cfg), ctl.space, ctl.default_z())
+    return Entrant(source, "train", method_name(ctl.cfg), ctl.space, ctl.default_z(), checkpoint=str(ctl.path))
 
 
 def finetune_seed(seed: int, repeat: int) -> int:
@@ -150,6 +151,10 @@ def final(
             raise ConfigError("no start controller: give --controller (a checkpoint, run folder or shipped name)")
         start = str(shipped)
     cfg, weights, start_path = controller_weights(cfg, start)
+    if entry.kind == "train" and Path(entry.checkpoint).resolve() == Path(start_path).resolve():
+        # The start controller's own design: the body every search began from, no search at all (the reference a
+        # comparison's searches must beat), told apart from a design policy that trained on after it.
+        entry = dataclasses.replace(entry, kind="start")
     sw = dataclasses.replace(cfg.sweep, finetune_iterations=iterations, eval_episodes=episodes)
     worker = CandidateWorker(to_dict(dataclasses.replace(cfg, sweep=sw)), 0, entry.space)
     eval_seed = final_seeds(seed)
