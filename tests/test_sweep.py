@@ -79,15 +79,16 @@ def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
     assert main([*rollout, "--set", f"design.basis={small_basis_file}"]) == 0
     assert sweep(tiny(small_basis_file, f"sweep.start={run / 'best_design.json'}", "sweep.generations=1",
                       f"sweep.controller={run / 'controller'}"), tmp_path / "again")["generations"] == 1  # fmt: skip
-    # The comparison's last step: this sweep's best body, the design policy's body of its controller run, and the
-    # unmodified body, each fine-tuned from the same controller for the same budget and evaluated (coevo final).
+    # The comparison's last step: this sweep's best body, the design policy's body of its controller run (the start
+    # controller's own body: kind start), and the unmodified body, each fine-tuned from the same controller for the
+    # same budget and evaluated (coevo final).
     finals = tmp_path / "finals"
     args = ["final", "--out", str(finals), "--controller", str(run / "controller"), "--iterations", "2",
             "--episodes", "2", *[f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}"]]]  # fmt: skip
     for source in (str(run), str(run / "controller"), "unmodified", "unmodified"):  # the last a rerun: replaced
         assert main([*args, source]) == 0
     rows = load_table(finals, "finals").set_index("kind")
-    assert sorted(rows.index) == ["sweep", "train", "unmodified"]
+    assert sorted(rows.index) == ["start", "sweep", "unmodified"]
     assert rows.loc["sweep", "z"].tolist() == pytest.approx(json.loads((run / "best_design.json").read_text())["z"])
     assert rows.loc["sweep", "body"] == "best" and rows.loc["unmodified", "body"] == ""
     assert not len(rows.loc["unmodified", "z"]) and rows.loc["unmodified", "method"] == "fixed"
