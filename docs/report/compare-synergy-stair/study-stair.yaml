@@ -1,6 +1,6 @@
 # The shipped `compare` study (coevo/studies/compare.yaml) on stair only, run from the synergy controllers that
 # `sde` names since synergies became the default (the README's comparison before was from `sde-gaussian`).
-# 12 runs: coevo study docs/report/compare-synergy/study-stair.yaml --local --out results/study-compare-syn-stair
+# 12 runs: coevo study docs/report/compare-synergy-stair/study-stair.yaml --local --out results/study-compare-syn-stair
 name: compare
 base: default
 set:
