@@ -605,7 +605,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("final", cmd_final, "fine-tune a start controller on an entrant's final body and evaluate it")
     _common(p)
     p.add_argument("source", help="a sweep folder (best design), a train run or checkpoint (design policy mean), a "
-                   "design JSON (in --config's space), or 'unmodified'")  # fmt: skip
+                   "design JSON (in --config's space), 'unmodified', or 'start' (the start controller's own "
+                   "body)")  # fmt: skip
     p.add_argument("--controller", help="start controller (default: sweep.controller, else the shipped one that fits)")
     p.add_argument("--iterations", type=int, default=50, help="fine-tuning PPO iterations on the body")
     p.add_argument("--episodes", type=int, default=8, help="deterministic evaluation episodes")

@@ -611,12 +611,19 @@ def test_a_final_of_the_start_controllers_own_body_is_the_start_body_not_a_desig
     tiny = ["--iterations", "1", "--episodes", "1", "--set", "sweep.worker_envs=2", "--set", "train.steps_per_env=8",
             "--set", "task.max_episode_steps=20", "--out", str(tmp_path / "f")]  # fmt: skip
     assert main(["final", "sde", "--controller", "sde", *tiny]) == 0
+    # `start` names the same body through the start controller, whichever it is: the same row, to the digit.
+    assert main(["final", "start", "--controller", "sde", "--label", "by-name", *tiny]) == 0
     # The same body fine-tuned from another start controller: a design policy's body, not the start's own.
     gaussian = ["--set", "train.network.distribution=gaussian", "--set", "train.design_policy.distribution=clipped"]
     assert main(["final", "sde", "--controller", "sde-gaussian", "--seed", "1", *tiny, *gaussian]) == 0
-    finals = with_entrants(store.load(tmp_path / "f", "finals")).sort_values("seed")
+    rows = with_entrants(store.load(tmp_path / "f", "finals"))
+    named, finals = rows[rows.entrant == "by-name"].iloc[0], rows[rows.entrant != "by-name"].sort_values("seed")
     assert finals.kind.tolist() == ["start", "train"] and finals.entrant.tolist() == ["start-sde", "train-sde"]
     assert finals.entrant_name.tolist() == ["start body", "design policy"]
+    own = finals.iloc[0]
+    assert (named.kind, named.source, named.entrant_name) == ("start", "sde", "start body")
+    assert named.z.tolist() == own.z.tolist()
+    assert (named.return_before, named.return_mean) == (own.return_before, own.return_mean)
 
 
 def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():

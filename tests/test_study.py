@@ -78,7 +78,9 @@ def test_the_shipped_studies_are_valid():
     assert {r.kind for r in debug.runs} == {"train", "sweep"}
     # The comparison of design searches: 4 entrants x 2 terrains x 3 seeds at one budget, each through coevo final.
     compare = load_study("compare")
-    assert len(compare.runs) == 24 and compare.final is not None and compare.final.episodes == 8
+    assert len(compare.runs) == 30 and compare.final is not None and compare.final.episodes == 8
+    assert [r.run_id for r in compare.runs if r.kind == "start"] == [f"start-{t}-seed{s}" for t in ("walk", "stair")
+                                                                     for s in range(3)]  # fmt: skip
     assert len({r.budget for r in compare.runs if r.kind == "sweep"} | {300_000}) == 1
     assert {r.cfg.train.init for r in compare.runs if r.kind == "train"} == {"sde"}
     assert {r.cfg.design.space for r in compare.runs if r.kind == "sweep"} == {"spectral", "direct", "fixed"}
@@ -115,7 +117,9 @@ def test_the_shipped_studies_are_valid():
         ({}, "no runs"),
         ({"grid": {"train.seed": [0, 0]}}, "run seed0 .*appears twice"),
         ({"grid": {"terrain": ["walk"]}, "runs": [{"name": "walk"}]}, "run walk .*appears twice"),
-        ({"grid": {"terrain": ["walk"]}, "kind": "evolve"}, "kind must be one of train, sweep"),
+        ({"grid": {"terrain": ["walk"]}, "kind": "evolve"}, "kind must be one of train, sweep, start"),
+        ({"grid": {"terrain": ["walk"]}, "kind": "start"}, "run walk .*a start run is the final step alone"),
+        ({"grid": {"terrain": ["walk"]}, "kind": "start", "budget": 9, "final": {}}, "a start run has no budget"),
         ({"grid": {"terrain": ["walk"]}, "budget": -3}, "budget must be a positive"),
         ({"grid": {"terrain": ["walk"]}, "seeds": 3}, "unknown key 'seeds'"),
         ({"grid": {"terrain": ["walk"]}, "parallel": 0}, "parallel must be an integer >= 1"),
@@ -336,13 +340,16 @@ def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny
             {"name": "sde", "kind": "train", "axes": {"design": ["sde"], "train.seed": [0]},
              "set": {"train.iterations": 2, "train.init": str(ctl)}},
             {"name": "cma", "kind": "sweep", "prefix": "cma-", "axes": {"design": ["sde", "fixed"], "sweep.seed": [0]}},
+            {"name": "start", "kind": "start", "prefix": "start-", "axes": {"train.seed": [0]}},
         ],
     }  # fmt: skip
     path = tmp_path / "cmp.yaml"
     path.write_text(yaml.safe_dump(study, sort_keys=False))
     root = tmp_path / "root"
-    assert [r.run_id for r in load_study(path).runs] == ["sde-seed0", "cma-sde-seed0", "cma-fixed-seed0"]
-    assert run_study(load_study(path), root)["ok"] == 3
+    ids = ["sde-seed0", "cma-sde-seed0", "cma-fixed-seed0", "start-seed0"]
+    assert [r.run_id for r in load_study(path).runs] == ids
+    assert load_study(path).runs[3].budget == 0  # the start run searches nothing
+    assert run_study(load_study(path), root)["ok"] == 4
     finals = load_table(root, "finals").set_index("entrant")
     runs = load_table(root, "runs").set_index("run_id")
     assert sorted(finals.index) == sorted(runs.index)
@@ -359,17 +366,25 @@ def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny
     assert finals.loc["cma-sde-seed0", "z"].tolist() == pytest.approx(
         json.loads((root / "cma-sde-seed0" / "best_design.json").read_text())["z"]  # the default final body
     )
+    # The start run: the start controller's own body (its design policy's mean) through the same step, no search.
+    from coevo.rl.evaluate import load_controller
+
+    start = finals.loc["start-seed0"]
+    assert start.kind == "start" and start.source == start.controller  # named as the start controller is
+    assert start.z.tolist() == pytest.approx(load_controller(str(ctl)).default_z().tolist())
+    assert runs.loc["start-seed0", "final_return"] == pytest.approx(start.return_before)
+    assert runs.loc["start-seed0", "env_steps"] == 0 and not (root / "start-seed0" / "training").exists()
     # The design policy's run continued the controller: its own iteration count, the controller's weights to start.
     assert load_table(root / "sde-seed0", "training").iteration.tolist() == [0, 1]
     # Running it again redoes nothing, finals included.
     stamp = sorted(p.stat().st_mtime_ns for p in (root / "finals").iterdir())
-    assert run_study(load_study(path), root)["skipped"] == 3
+    assert run_study(load_study(path), root)["skipped"] == 4
     assert sorted(p.stat().st_mtime_ns for p in (root / "finals").iterdir()) == stamp
     # The report compares the entrants.
     out = report([str(root)], tmp_path / "report", frames=0)
     assert {"study progress", "study final radars"} <= set(out["figures"])
     bodies = (tmp_path / "report" / "study_final_bodies.csv").read_text()
-    for name in ("design policy", "CMA-ES spectral", "fixed body"):
+    for name in ("design policy", "CMA-ES spectral", "fixed body", "start body"):
         assert name in bodies
     assert (tmp_path / "report" / "study_differences.csv").is_file()
 

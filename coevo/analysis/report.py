@@ -330,7 +330,7 @@ def _comparison(root: Location, runs: pd.DataFrame, section: StudySection, out: 
         )
     section.tables["study differences"] = comparison.differences(bodies)
     tables = {}
-    for _, r in runs[runs["folder"].str.len() > 0].iterrows():
+    for _, r in runs[(runs["folder"].str.len() > 0) & runs["kind"].isin(TABLE_OF_KIND)].iterrows():  # start: none
         try:
             tables[r["run_id"]] = load(r["folder"], TABLE_OF_KIND[r["kind"]])
         except InputError:

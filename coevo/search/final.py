@@ -2,7 +2,8 @@
 
 An entrant is whatever found a body: a sweep (the highest fitness it saw, or with ``body="mean"`` CMA-ES's mean
 after its last generation), a ``coevo train`` run or checkpoint (its design
-policy's mean), a design JSON, or ``unmodified`` (the fixed body, no search). Its final body gets the same fresh
+policy's mean), a design JSON, ``unmodified`` (the fixed body, no search) or ``start`` (the start controller's own
+design: the body every search began from, the no-search reference). Its final body gets the same fresh
 fine-tuning budget from the same start controller, then deterministic evaluation episodes, so entrants are
 compared on their bodies and not on the controllers their searches happened to end with. It is the sweep worker's
 own step (:class:`~coevo.search.worker.CandidateWorker`: evaluate, fine-tune on the body, evaluate), run in this
@@ -46,6 +47,7 @@ from coevo.sim.gait import METRICS as GAIT_METRICS
 from coevo.sim.terrain import KINDS as TERRAIN_KINDS
 
 UNMODIFIED = "unmodified"
+START = "start"  # the source that is the start controller itself, whichever that is (--controller, sweep.controller)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,6 +127,9 @@ def final(
 ) -> dict[str, Any]:
     """Fine-tune the start controller on ``source``'s final body for ``iterations``, evaluate ``episodes``; record.
 
+    ``source`` is an entrant (:func:`entrant`), or :data:`START`: the start controller's own design, a row of kind
+    ``start`` (as the start controller's run or name given as ``source`` is).
+
     ``seed`` seeds the fine-tuning; the evaluation episodes are seeded from :func:`final_seeds` (``eval_seed`` in
     the row), starts that no sweep's fitness or check used. ``finetunes`` fine-tunings (seeds
     :func:`finetune_seed`), each from the start controller and scored on those episodes: the row holds their mean
@@ -143,7 +148,7 @@ def final(
     if finetunes < 1:
         raise ConfigError(f"--finetunes must be >= 1, got {finetunes}")
     ensure_basis(cfg)  # the comparison's config names the space the start controller must fit
-    entry = entrant(source, cfg, body)
+    entry = None if source == START else entrant(source, cfg, body)  # the start body's entrant is known below
     start = controller or cfg.sweep.controller
     if start is None:
         shipped = fitting_controller(run_meta(cfg, design_space(cfg)))
@@ -151,6 +156,8 @@ def final(
             raise ConfigError("no start controller: give --controller (a checkpoint, run folder or shipped name)")
         start = str(shipped)
     cfg, weights, start_path = controller_weights(cfg, start)
+    if entry is None:  # the start controller's own design, named as the start controller is in the row
+        entry = dataclasses.replace(entrant(start_path, cfg, body), source=controller_name(start_path))
     if entry.kind == "train" and Path(entry.checkpoint).resolve() == Path(start_path).resolve():
         # The start controller's own design: the body every search began from, no search at all (the reference a
         # comparison's searches must beat), told apart from a design policy that trained on after it.

@@ -3,7 +3,10 @@
 A study file (YAML; shipped ones in ``coevo/studies/``) names a base config, overrides for every run, and the runs:
 grids over config keys (every combination is one run) and named extra rows. ``design`` in a grid or a row names a
 shipped config (or a file) whose changes from the defaults are laid over the base (``design: [sde, fixed,
-direct]``); every other key is a dotted config key. Everything is validated before any run starts.
+direct]``); every other key is a dotted config key. A run's ``kind`` is ``train`` (``coevo train``), ``sweep``
+(``coevo sweep``) or, in a study with a ``final:`` step, ``start``: no search, only that step on the start
+controller's own body (the reference a comparison's searches must beat). Everything is validated before any run
+starts.
 
 Each run is a Ray task taking its CPUs (a training run's sim threads; a sweep's workers come as its own actors), so
 a cluster packs runs by its resources. A run's folder under the root is named from its grid cell, and the study's
@@ -41,7 +44,7 @@ from coevo.sim.terrain import terrain_spec
 
 PLAN = "study-plan.json"
 PLAN_FORMAT = 1
-KINDS = ("train", "sweep")
+KINDS = ("train", "sweep", "start")  # start: no search, the final step alone on the start controller's own body
 _STUDY_KEYS = {"name", "description", "base", "set", "kind", "budget", "attempts", "parallel", "grid", "grids", "runs",
                "final"}  # fmt: skip
 _FINAL_KEYS = {"iterations", "episodes", "controller", "terrain", "finetunes", "body"}
@@ -56,12 +59,14 @@ class StudyRun:
     run_id: str
     group: str  # the grid (or "runs" for a named row) it comes from
     cell: dict[str, Any]
-    kind: str  # train | sweep
+    kind: str  # train | sweep | start (the final step alone, on the start controller's own body)
     cfg: ExperimentConfig
 
     @property
     def budget(self) -> int:
         """Env steps the run is given (a train run's iterations times its batch, a sweep's env-step budget)."""
+        if self.kind == "start":
+            return 0  # it searches nothing: its final step is every run's
         if self.kind == "train":
             t = self.cfg.train
             return t.total_iterations(self.cfg.sim.num_envs) * t.steps_per_env * self.cfg.sim.num_envs
@@ -72,22 +77,22 @@ class StudyRun:
 
     @property
     def cpus(self) -> int:
-        """CPUs the run's task asks Ray for: a training run's threads; none for a sweep's driver (it waits)."""
-        if self.kind == "train":
+        """CPUs the run's task asks Ray for: a training (or start) run's threads; none for a sweep's driver."""
+        if self.kind != "sweep":
             return max(self.cfg.sim.threads, self.cfg.train.learn_threads)
         return 0  # its workers are actors asking for their own CPUs; a driver holding one could starve them
 
     @property
     def cost(self) -> int:
-        """CPUs the run keeps busy: a training run's, or a sweep's workers'."""
-        if self.kind == "train":
+        """CPUs the run keeps busy: a training (or start) run's, or a sweep's workers'."""
+        if self.kind != "sweep":
             return self.cpus
         return self.cfg.sweep.workers * self.cfg.sweep.worker_cpus
 
     @property
     def seed(self) -> int:
-        """The run's seed (``train.seed`` or ``sweep.seed``)."""
-        return self.cfg.train.seed if self.kind == "train" else self.cfg.sweep.seed
+        """The run's seed (``sweep.seed`` for a sweep, else ``train.seed``)."""
+        return self.cfg.sweep.seed if self.kind == "sweep" else self.cfg.train.seed
 
     def to_plan(self) -> dict[str, Any]:
         """The run as the study's stored plan holds it."""
@@ -305,6 +310,10 @@ def load_study(name_or_path: str | Path) -> Study:
             raise ConfigError(f"{cwhere}: kind must be one of {', '.join(KINDS)}, got {kind!r}")
         if budget is None and kind == tree.get("kind", "train"):
             budget = tree.get("budget")  # the study's budget is for runs of the study's kind
+        if kind == "start" and final_step is None:
+            raise ConfigError(f"{cwhere}: a start run is the final step alone on the start body; give final:")
+        if kind == "start" and budget is not None:
+            raise ConfigError(f"{cwhere}: a start run has no budget (it searches nothing; final: sets its step)")
         if budget is not None and (not isinstance(budget, int) or isinstance(budget, bool) or budget < 1):
             raise ConfigError(f"{cwhere}: budget must be a positive number of env steps, got {budget!r}")
         values = dict(common)
@@ -412,7 +421,8 @@ def execute(
     A training run with a checkpoint continues from it; one that has none (an attempt killed before its first
     checkpoint) starts again, its partial rows dropped first. A sweep continues after its last generation. With a
     ``final_step`` (:class:`FinalStep` as a dict), the complete run's final body then goes through ``coevo final``
-    into the root's ``finals`` table (done again whole if an attempt died in it).
+    into the root's ``finals`` table (done again whole if an attempt died in it); a start run is that step alone,
+    on the start controller's own body.
     """
     from coevo.rl.train import host_platform, train
     from coevo.search.driver import STATE, sweep
@@ -421,7 +431,9 @@ def execute(
     cfg = from_dict(ExperimentConfig, cfg_tree)
     where = Location.of(folder)
     start = time.perf_counter()
-    if kind == "train":
+    if kind == "start":  # no search: its figures are the final step's (load_study refuses one without it)
+        figures: dict[str, Any] = {"env_steps": 0}
+    elif kind == "train":
         resume = bool(where.files("model_*.pt"))
         if not resume:
             for stale in where.files("training/*.parquet"):
@@ -434,17 +446,23 @@ def execute(
         best = result["best"] or {}
         figures = {"env_steps": result["env_steps"], "final_return": best.get("fitness", math.nan)}
     if final_step is not None:
-        from coevo.search.final import final
+        from coevo.search.final import START, final
 
         step = FinalStep(**final_step)
-        if where.local is None:
+        if kind == "start":
+            source = START
+        elif where.local is None:
             raise InputError(f"{folder}: a study's final step reads its runs from a local or shared folder")
-        seed = cfg.train.seed if kind == "train" else cfg.sweep.seed
+        else:
+            source = str(where.local)
+        seed = cfg.sweep.seed if kind == "sweep" else cfg.train.seed
         if step.terrain is not None:  # e.g. every search's body on the same mix (a universal body's matrix)
             cfg = dataclasses.replace(cfg, terrain=step.terrain)
-        row = final(cfg, str(where.local), where.parent, step.iterations, step.episodes, seed=seed,
-                    label=where.name, controller=step.controller, finetunes=step.finetunes, body=step.body)  # fmt: skip
+        row = final(cfg, source, where.parent, step.iterations, step.episodes, seed=seed, label=where.name,
+                    controller=step.controller, finetunes=step.finetunes, body=step.body)  # fmt: skip
         figures["final_body_return"] = row["return_mean"]
+        if kind == "start":
+            figures["final_return"] = row["return_before"]  # the start controller on its own body, as it came
     return {**figures, "wall_s": time.perf_counter() - start, "node": _node(), "platform": host_platform()}
 
 

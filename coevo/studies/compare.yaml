@@ -4,9 +4,11 @@
 #   cma-sde-*    CMA-ES over the spectral latent (coevo sweep, starting at the design policy's mean body)
 #   cma-direct-* CMA-ES over the 240 per-muscle parameters (starting at the same body, encoded exactly)
 #   cma-fixed-*  the unmodified body, the sweep's inner loop with no search (the same controller training)
+#   start-*      no search: the start controller's own body, the reference every search must beat
 # Then every run's final body gets the same fresh fine-tuning from the same start controller and 8 evaluation
 # episodes (final:), into the root's finals table; coevo report ROOT compares them.
-# 24 runs, 7.2 M env steps (+ the finals): about 80 minutes on 2 cores. coevo study compare
+# 24 runs of 300 k env steps, 7.2 M (+ the finals, ~25 k env steps each) and the 6 start runs (their final step
+# alone): about 2 h 10 min on 2 cores (walk's 12 took 63 min). coevo study compare
 name: compare
 base: default
 set:
@@ -37,3 +39,9 @@ grids:
       design: [sde, direct, fixed]
       terrain: [walk, stair]
       sweep.seed: [0, 1, 2]
+  - name: start  # the reference: no search, the start controller's own body through the same final step
+    kind: start
+    prefix: start-
+    axes:
+      terrain: [walk, stair]
+      train.seed: [0, 1, 2]

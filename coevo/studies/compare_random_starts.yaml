@@ -1,4 +1,4 @@
-# The comparison of `compare`, from MyoSuite's random starts: the same four entrants, budgets and seeds, on the
+# The comparison of `compare`, from MyoSuite's random starts: the same entrants, budgets and seeds, on the
 # `random_starts` config. Every episode (training, the sweeps' candidates, the final bodies) starts from keyframe 2
 # or 3 with jittered joints (MyoSuite's reset_type "random"); a candidate's fitness is the return of the policy's
 # expected excitation over 8 such episodes, from the same seeds in every generation, and a final body's over 64
@@ -35,3 +35,9 @@ grids:
       design: [sde, direct, fixed]
       terrain: [walk, stair]
       sweep.seed: [0, 1, 2]
+  - name: start  # the reference: no search, the start controller's own body through the same final step
+    kind: start
+    prefix: start-
+    axes:
+      terrain: [walk, stair]
+      train.seed: [0, 1, 2]
