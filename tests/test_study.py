@@ -380,6 +380,20 @@ def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny
     stamp = sorted(p.stat().st_mtime_ns for p in (root / "finals").iterdir())
     assert run_study(load_study(path), root)["skipped"] == 4
     assert sorted(p.stat().st_mtime_ns for p in (root / "finals").iterdir()) == stamp
+    # A changed final step redoes every run's final alone (the searches, complete, do nothing more); the earlier
+    # finals move to _finals-1/, whole, where no load of the root finds them.
+    first = load_table(root, "finals").set_index("entrant")
+    study["final"]["finetunes"] = 2
+    path.write_text(yaml.safe_dump(study, sort_keys=False))
+    assert run_study(load_study(path), root)["ok"] == 4
+    again = load_table(root, "finals").set_index("entrant")
+    assert sorted(again.index) == sorted(first.index) and (again.finetunes == 2).all()
+    kept = load_table(root / "_finals-1", "finals").set_index("entrant")  # the same table, moved
+    assert kept.return_mean.sort_index().tolist() == first.return_mean.sort_index().tolist()
+    assert again.return_before.sort_index().tolist() == first.return_before.sort_index().tolist()
+    assert (again.finetune_returns.map(lambda r: r[0]) == again.return_mean.index.map(first.return_mean)).all()
+    assert len(load_table(root / "cma-sde-seed0", "generations")) == 1
+    assert load_table(root / "sde-seed0", "training").iteration.tolist() == [0, 1]
     # The report compares the entrants.
     out = report([str(root)], tmp_path / "report", frames=0)
     assert {"study progress", "study final radars"} <= set(out["figures"])

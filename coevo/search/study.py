@@ -376,6 +376,23 @@ def _merge_plan(study: Study, root: Location) -> Study:
     return dataclasses.replace(study, runs=(*kept, *study.runs))
 
 
+def _archive_finals(root: Location) -> Location:
+    """Move the root's finals table below ``_finals-<n>/`` (the first free n), out of the table a report reads.
+
+    A folder whose name starts with ``_`` is skipped by every load of the root (as pyarrow skips it), and
+    ``coevo.results.load(root / "_finals-<n>", "finals")`` reads the table as it was.
+    """
+    n = 1
+    while (root / f"_finals-{n}").files("finals/*.parquet"):
+        n += 1
+    archive = root / f"_finals-{n}"
+    (archive / "finals").mkdir()
+    for part in root.files("finals/*.parquet"):
+        (archive / "finals" / part.name).write_bytes(part.read_bytes())  # a copy first: a crash here loses no row
+        part.delete()
+    return archive
+
+
 def _row(study: Study, run: StudyRun, root: Location, status: str, **fields: Any) -> dict[str, Any]:
     from coevo.rl.train import code_version, config_hash
 
@@ -504,16 +521,26 @@ def run_study(
     from coevo.search.dispatch import Event, Outcome, dispatch
 
     root = Location.of(root if is_uri(root) else str(Location.of(root).path))  # tasks need an absolute folder
+    refinal = None
     if resume:
         study = read_plan(root)
     else:
+        stored = read_plan(root).final if (root / PLAN).is_file() else None
         study = _merge_plan(study, root)
+        if study.final is not None and stored != study.final and root.files("finals/*.parquet"):
+            refinal = _archive_finals(root)
         root.mkdir()
         (root / PLAN).write_text(json.dumps(study.to_plan(), indent=1) + "\n")
         if study.source:
             (root / "study.yaml").write_text(study.source)
     table = runs_table(root)
     finished = set(table.run_id[table.status == "ok"]) if len(table) else set()
+    if refinal is not None:
+        # A changed final step: every complete run goes again, and its search, complete, does nothing but that step.
+        if stream is not None:
+            stream.write(f"[study {study.name}] the final step changed: the {len(finished)} complete runs do it "
+                         f"again (their searches are done); the earlier finals are kept in {refinal}\n")  # fmt: skip
+        finished = set()
     todo = [r for r in study.runs if r.run_id not in finished]
     by_id = {r.run_id: r for r in study.runs}
     _place_bases(study, root, stream)
