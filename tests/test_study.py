@@ -394,6 +394,9 @@ def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny
     assert (again.finetune_returns.map(lambda r: r[0]) == again.return_mean.index.map(first.return_mean)).all()
     assert len(load_table(root / "cma-sde-seed0", "generations")) == 1
     assert load_table(root / "sde-seed0", "training").iteration.tolist() == [0, 1]
+    redone = load_table(root, "runs").set_index("run_id").loc[runs.index]  # the searches' own figures stay
+    for key in ("final_return", "env_steps"):
+        assert redone[key].tolist() == pytest.approx(runs[key].tolist(), nan_ok=True), key
     # The report compares the entrants.
     out = report([str(root)], tmp_path / "report", frames=0)
     assert {"study progress", "study final radars"} <= set(out["figures"])

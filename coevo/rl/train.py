@@ -443,6 +443,18 @@ def learned_design(alg: Any) -> dict[str, Any]:
     return {**alg.space.summary(design["mean"]), "std": design["std"].tolist()}
 
 
+def _last_return(run_dir: Path) -> float:
+    """The newest finite mean return of the run's training table (NaN when it has none)."""
+    from coevo.results.store import StoreError, load
+
+    try:
+        t = load(run_dir, "training").sort_values("iteration")
+    except StoreError:
+        return math.nan
+    kept = t["return_mean"].dropna()
+    return float(kept.iloc[-1]) if len(kept) else math.nan
+
+
 def train(
     cfg: ExperimentConfig, run_dir: str | Path | Location, resume: bool = False, stream: TextIO | None = None
 ) -> dict[str, Any]:
@@ -552,6 +564,7 @@ def _train(
         runner.restore(saved)
         start_it = runner.current_learning_iteration
         writer.truncate("iteration", start_it - 1)
+        recorder.last_return = _last_return(run_dir)  # what a resumed run that has nothing left to do reports
         env.reset()  # the episodes in flight at the checkpoint start afresh (their designs drawn again)
     total = cfg.train.total_iterations(cfg.sim.num_envs)
     remaining = total - start_it
