@@ -21,6 +21,7 @@ final:
   iterations: 30
   episodes: 8
   controller: sde
+  finetunes: 4  # one fine-tuning of a body is a draw with an sd of ~220-350 on walk (README: The comparison)
 grids:
   - name: sde
     kind: train

@@ -17,6 +17,7 @@ final:
   iterations: 30
   episodes: 64  # 8 leave a noise of ~200 in a final body's return (README: From random starts)
   controller: sde
+  finetunes: 4  # one fine-tuning of a body is a draw with an sd of ~220-350 on walk (README: The comparison)
 grids:
   - name: sde
     kind: train
