@@ -385,7 +385,8 @@ def test_a_comparison_study_gives_every_runs_final_body_the_same_final_step(tiny
     first = load_table(root, "finals").set_index("entrant")
     study["final"]["finetunes"] = 2
     path.write_text(yaml.safe_dump(study, sort_keys=False))
-    assert run_study(load_study(path), root)["ok"] == 4
+    redo = run_study(load_study(path), root)
+    assert redo["ok"] == 4 and redo["env_steps"] == 0  # no search ran again (a final step's steps are its row's)
     again = load_table(root, "finals").set_index("entrant")
     assert sorted(again.index) == sorted(first.index) and (again.finetunes == 2).all()
     kept = load_table(root / "_finals-1", "finals").set_index("entrant")  # the same table, moved

@@ -535,12 +535,13 @@ def run_study(
             (root / "study.yaml").write_text(study.source)
     table = runs_table(root)
     finished = set(table.run_id[table.status == "ok"]) if len(table) else set()
+    searched: set[str] = set()  # complete runs that go again for their final step alone: no env steps to count
     if refinal is not None:
         # A changed final step: every complete run goes again, and its search, complete, does nothing but that step.
         if stream is not None:
             stream.write(f"[study {study.name}] the final step changed: the {len(finished)} complete runs do it "
                          f"again (their searches are done); the earlier finals are kept in {refinal}\n")  # fmt: skip
-        finished = set()
+        searched, finished = finished, set()
     todo = [r for r in study.runs if r.run_id not in finished]
     by_id = {r.run_id: r for r in study.runs}
     _place_bases(study, root, stream)
@@ -549,7 +550,7 @@ def run_study(
 
     state = {"running": 0, "failed": 0, "done": len(finished), "steps": 0}
     session_start = time.perf_counter()
-    total_budget = sum(r.budget for r in todo)
+    total_budget = sum(r.budget for r in todo if r.run_id not in searched)
 
     def outcome_row(run: StudyRun, o: Outcome) -> dict[str, Any]:
         if o.ok:
@@ -571,7 +572,7 @@ def run_study(
             o = event.outcome
             if o.ok:
                 state["done"] += 1
-                state["steps"] += o.result["env_steps"]
+                state["steps"] += 0 if run.run_id in searched else o.result["env_steps"]
                 note = f"{run.run_id} done: return {o.result['final_return']:.1f}, {o.result['wall_s']:.0f} s"
             else:
                 state["failed"] += 1
