@@ -624,6 +624,10 @@ def test_a_final_of_the_start_controllers_own_body_is_the_start_body_not_a_desig
     assert (named.kind, named.source, named.entrant_name) == ("start", "sde", "start body")
     assert named.z.tolist() == own.z.tolist()
     assert (named.return_before, named.return_mean) == (own.return_before, own.return_mean)
+    # The shipped fixed controller's own body is a reference of its own, not more seeds of sde's start body.
+    assert main(["final", "start", "--controller", "fixed", "--config", "fixed", *tiny]) == 0
+    names = with_entrants(store.load(tmp_path / "f", "finals")).set_index("entrant").entrant_name
+    assert (names["start-fixed"], names["start-sde"]) == ("start body (fixed)", "start body")
 
 
 def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():

@@ -31,8 +31,8 @@ def entrant_name(kind: str, method: str) -> str:
     """An entrant's name from a finals or runs row's ``kind`` (train | sweep | …) and ``method``."""
     if kind == "train":
         return "design policy" if method == "sde" else f"design policy ({method})"
-    if kind == "start":
-        return "start body"
+    if kind == "start":  # another method's start controller on its own body is another reference
+        return "start body" if method == "sde" else f"start body ({method})"
     if method == "fixed":
         return "fixed body"
     return "CMA-ES spectral" if method == "sde" else f"CMA-ES {method}"
