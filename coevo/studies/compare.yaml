@@ -7,8 +7,9 @@
 #   start-*      no search: the start controller's own body, the reference every search must beat
 # Then every run's final body gets the same fresh fine-tuning from the same start controller and 8 evaluation
 # episodes (final:), into the root's finals table; coevo report ROOT compares them.
-# 24 runs of 300 k env steps, 7.2 M (+ the finals, ~25 k env steps each) and the 6 start runs (their final step
-# alone): about 2 h 10 min on 2 cores (walk's 12 took 63 min). coevo study compare
+# 24 runs of 300 k env steps, 7.2 M, then every run's final step (4 fine-tunings, ~105 k env steps) and the 6 start
+# runs (their final step alone): about 3 h 10 min on 2 cores (walk's 12 searches took 63 min, stair's 15 final steps
+# 35 min). coevo study compare
 name: compare
 base: default
 set:

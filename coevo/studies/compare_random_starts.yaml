@@ -3,7 +3,8 @@
 # or 3 with jittered joints (MyoSuite's reset_type "random"); a candidate's fitness is the return of the policy's
 # expected excitation over 8 such episodes, from the same seeds in every generation, and a final body's over 64
 # held-out ones (one episode's return spreads by ~600 over the starts; from `init` the 8 episodes are one).
-# 24 runs, 7.2 M env steps (+ the finals, ~40 k env steps each): 7-8 hours on 2 cores (walk's 12 took 3 h 45 min).
+# 24 runs, 7.2 M env steps (+ the finals: 4 fine-tunings, each scored on 64 episodes, ~140 k env steps each) and the
+# 6 start runs: 8-9 hours on 2 cores (walk's 12 took 3 h 45 min with one fine-tuning per final body).
 # coevo study compare_random_starts
 name: compare_random_starts
 base: random_starts
