@@ -358,12 +358,13 @@ def read_plan(root: str | Path | Location) -> Study:
     return Study(plan["name"], int(plan["attempts"]), tuple(runs), source, plan.get("parallel"), _plan_final(plan))
 
 
-def _merge_plan(study: Study, root: Location) -> Study:
-    """The study to run in ``root``: a root holding this study already keeps its runs; a changed run is refused."""
-    path = root / PLAN
-    if not path.is_file():
+def _merge_plan(study: Study, stored: Study | None, root: Location) -> Study:
+    """The study to run in ``root``: a root holding this study already keeps its runs; a changed run is refused.
+
+    ``stored`` is the root's plan (:func:`read_plan`), None for a new root.
+    """
+    if stored is None:
         return study
-    stored = read_plan(root)
     ours = {r.run_id: r for r in study.runs}
     for old in stored.runs:
         new = ours.get(old.run_id)
@@ -525,9 +526,10 @@ def run_study(
     if resume:
         study = read_plan(root)
     else:
-        stored = read_plan(root).final if (root / PLAN).is_file() else None
-        study = _merge_plan(study, root)
-        if study.final is not None and stored != study.final and root.files("finals/*.parquet"):
+        stored = read_plan(root) if (root / PLAN).is_file() else None
+        study = _merge_plan(study, stored, root)
+        before = None if stored is None else stored.final
+        if study.final is not None and before != study.final and root.files("finals/*.parquet"):
             refinal = _archive_finals(root)
         root.mkdir()
         (root / PLAN).write_text(json.dumps(study.to_plan(), indent=1) + "\n")
