@@ -322,6 +322,13 @@ class SweepConfig:
         "it was picked for, the generation's highest, so it leans the check towards adopting (false: the other "
         "check bodies only)",
     )
+    audit_update: bool = option(
+        False,
+        "after a generation that changed the shared controller, also evaluate the controller before the change on "
+        "each of the next generation's bodies from the same seeds (candidates' return_previous): the update's own "
+        "effect on the bodies the search now samples, without their draw; its env steps are recorded apart "
+        "(audit_env_steps) and count in no budget",
+    )
     workers: int = option(2, "Ray actors living for the whole sweep", ge=1)
     worker_cpus: int = option(1, "CPUs each worker takes (its sim threads and torch threads)", ge=1)
     worker_envs: int = option(16, "envs of each worker's VecEnv during fine-tuning", ge=1)

@@ -45,6 +45,7 @@ def _gen_row(g: int, best: float) -> dict:
             "best_fitness": best, "mean_fitness": 1.0, "median_fitness": 1.0, "sigma": 0.3, "mean_z": [0.0, 1.0],
             "evaluations": 4, "failures": 0, "env_steps": 100 * (g + 1), "wall_s": 1.0, "update_rule": "best",
             "finetune_gain": 0.0, "accepted": None, "check_incumbent": None, "check_candidate": None,
+            "update_effect": None, "audit_env_steps": 0,
             "code_version": "x", "config_hash": "h", "platform": "p"}  # fmt: skip
 
 

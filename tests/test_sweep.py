@@ -552,6 +552,45 @@ def test_replay_of_a_frozen_sweep_under_its_start_controller_repeats_every_retur
     assert pd.read_parquet(out).frozen.tolist() == table.frozen[:3].tolist()
 
 
+def test_an_audited_sweep_scores_the_controller_before_each_update_on_the_next_bodies(small_basis_file, tmp_path):
+    from coevo.analysis.inner_loop import update_index
+    from coevo.analysis.replay import replay
+
+    runs = {a: tmp_path / a for a in ("plain", "audited")}
+    for audit, run in runs.items():
+        sweep(tiny(small_basis_file, "sweep.update=best", f"sweep.audit_update={audit == 'audited'}"), run)
+    plain, audited = (load_table(runs[a], "candidates").sort_values(["generation", "candidate"]) for a in runs)
+    cols = ["fitness", "return_before", "env_steps"]
+    assert audited[cols].values.tolist() == plain[cols].values.tolist()  # the audit moves nothing of the search
+    assert plain.return_previous.isna().all()
+    gens = load_table(runs["audited"], "generations").sort_values("generation")
+    plain_gens = load_table(runs["plain"], "generations").sort_values("generation")
+    assert gens.env_steps.tolist() == plain_gens.env_steps.tolist()
+    assert gens.audit_env_steps.tolist()[0] == 0 and gens.audit_env_steps.iloc[1] > 0  # counted apart, not in a budget
+    # Generation 0 has no earlier controller; generation 1's is the start controller, which best replaced.
+    g0, g1 = audited[audited.generation == 0], audited[audited.generation == 1]
+    assert g0.return_previous.isna().all() and np.isfinite(g1.return_previous).all()
+    start = replay(runs["audited"], runs["audited"] / "controller", stream=None).query("generation == 1")
+    assert g1.return_previous.tolist() == pytest.approx(start.frozen.tolist())
+    assert g1.return_previous.tolist() != g1.return_before.tolist()
+    assert gens.update_effect.iloc[1] == pytest.approx((g1.return_before - g1.return_previous).mean())
+    index = update_index(audited)
+    assert index["index"].tolist() == pytest.approx([1.0, g1.return_before.mean() / g1.return_previous.mean()])
+    # A resumed sweep audits from the controllers its state kept: the same rows as the uninterrupted one.
+    part = tmp_path / "part"
+    sweep(tiny(small_basis_file, "sweep.update=best", "sweep.audit_update=true", "sweep.generations=1"), part)
+    sweep(tiny(small_basis_file, "sweep.update=best", "sweep.audit_update=true"), part, resume=True)
+    again = load_table(part, "candidates").query("generation == 1").sort_values("candidate")
+    assert again.return_previous.tolist() == g1.return_previous.tolist()
+    # An update that leaves the weights as they were needs no evaluation: its figure is return_before itself.
+    frozen = tmp_path / "frozen"
+    sweep(tiny(small_basis_file, "sweep.update=frozen", "sweep.audit_update=true"), frozen)
+    f1 = load_table(frozen, "candidates").query("generation == 1")
+    assert f1.return_previous.tolist() == f1.return_before.tolist()
+    assert (load_table(frozen, "generations").audit_env_steps == 0).all()
+    assert update_index(load_table(frozen, "candidates"))["index"].tolist() == [1.0, 1.0]
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [(["--generations", "0"], "--generations"), ([], "not a sweep folder")],

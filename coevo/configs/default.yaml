@@ -132,6 +132,7 @@ sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fin
   check_bodies: null   # checked: the generation's best bodies the incumbent and the best candidate are compared on (null: all)
   check_own_body: true # checked: the best candidate's own body (its fitness, the one it was picked for) counts in the check
   check_seeds: fitness # fitness | fresh: the starts the check compares the two controllers from
+  audit_update: false  # also score the controller before each change on the next bodies (return_previous)
   workers: 2
   worker_cpus: 1
   worker_envs: 16

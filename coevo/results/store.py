@@ -48,6 +48,10 @@ _PER_TERRAIN = [(f"return_{k}", _F) for k in TERRAIN_KINDS]
 _FINETUNES = [("finetunes", _I), ("finetune_returns", _LIST), ("finetune_sd", _F)]
 #: What a generation's fine-tuning and the update rule's check measured (generations, version 2).
 _UPDATE = [("finetune_gain", _F), ("accepted", pa.bool_()), ("check_incumbent", _F), ("check_candidate", _F)]
+#: ``sweep.audit_update``: the controller before the last update on a candidate's body (candidates, version 5), and
+#: per generation the update's mean effect there and the env steps it took (generations, version 4).
+_AUDIT_CANDIDATE = [("return_previous", _F)]
+_AUDIT = [("update_effect", _F), ("audit_env_steps", _I)]
 
 
 def _table(*columns: tuple[str, pa.DataType]) -> pa.Schema:
@@ -93,7 +97,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "candidates": (
-        4,
+        5,
         _table(
             ("space", _S),
             ("generation", _I),
@@ -108,6 +112,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("clip_l1", _F),
             ("fitness", _F),
             ("return_before", _F),
+            *_AUDIT_CANDIDATE,
             *_OUTCOME,
             ("node", _S),
             ("worker", _I),
@@ -178,7 +183,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
         ),  # fmt: skip
     ),
     "generations": (
-        3,
+        4,
         _table(
             ("generation", _I),
             ("best_fitness", _F),
@@ -192,6 +197,7 @@ TABLES: dict[str, tuple[int, pa.Schema]] = {
             ("wall_s", _F),
             ("update_rule", _S),
             *_UPDATE,
+            *_AUDIT,
         ),  # fmt: skip
     ),
 }
@@ -221,6 +227,8 @@ ADDED: dict[tuple[str, int], list[tuple[str, pa.DataType]]] = {
     ("runs", 3): _PLATFORM,
     ("finals", 6): _PLATFORM,
     ("generations", 3): _PLATFORM,
+    ("candidates", 5): _AUDIT_CANDIDATE,
+    ("generations", 4): _AUDIT,
 }
 
 

@@ -175,6 +175,10 @@ class _State:
     env_steps: int
     wall_s: float
     best: dict[str, Any] | None
+    # sweep.audit_update: the actor and critic before the last generation's update, and whether it changed them
+    # (None before the first generation, or in a state saved without them: the audit then has nothing to compare).
+    previous: Weights | None = None
+    changed: bool = False
 
 
 def _save_torch(path: Location, blob: dict[str, Any]) -> Location:
@@ -194,6 +198,9 @@ def _save_state(run_dir: Location, state: _State) -> None:
         "wall_s": state.wall_s,
         "best": json.dumps(state.best),
     }
+    if state.previous is not None:
+        blob["previous"] = {n: to_tensors(m) for n, m in state.previous.items()}
+        blob["changed"] = state.changed
     _save_torch(run_dir / STATE, blob)
 
 
@@ -230,9 +237,10 @@ def load_state(run_dir: Location) -> _State:
         raise InputError(f"{path}: truncated or corrupted sweep state ({type(err).__name__}: {err})") from None
     if blob.get("format") != STATE_FORMAT:
         raise InputError(f"{path}: sweep state format {blob.get('format')}, this coevo reads {STATE_FORMAT}")
-    weights = {n: {k: v.numpy() for k, v in m.items()} for n, m in blob["weights"].items()}
+    weights, previous = ({n: {k: v.numpy() for k, v in m.items()} for n, m in nets.items()} if nets else None
+                         for nets in (blob["weights"], blob.get("previous")))  # fmt: skip
     return _State(int(blob["generation"]), es, weights, int(blob["env_steps"]), float(blob["wall_s"]),
-                  json.loads(blob["best"]))  # fmt: skip
+                  json.loads(blob["best"]), previous, bool(blob.get("changed", False)))  # fmt: skip
 
 
 def _cma(space: DesignSpace, z0: np.ndarray, cfg: ExperimentConfig) -> Any:
@@ -327,6 +335,9 @@ def sweep(
             interrupted = got.interrupted  # the candidates in flight were collected: their rows are written
             done = {i: _succeeded(o.result, o.attempts) if o.ok else _failed(o.error, o.attempts)
                     for i, o in got.outcomes.items()}  # fmt: skip
+            audit_steps = 0
+            if sw.audit_update and not interrupted:
+                audit_steps, interrupted = _audit(done, zs, eval_seed, workers, sw.attempts, state)
             rows = [_candidate_row(fixed_cols, space, g, i, zs[i], done[i]) for i in sorted(done)]
             write_part(run_dir, "candidates", f"gen-{g:05d}", rows)
             if interrupted:
@@ -349,7 +360,11 @@ def sweep(
                     break
             # A rejected check keeps the incumbent; the generation's best design is tracked all the same.
             adopted = ok if check["accepted"] is not False else []
+            before = state.weights
             state.weights = _update(sw.update, state.weights, adopted)
+            if sw.audit_update:  # what the next generation's audit compares the new incumbent against
+                state.previous = {n: before[n] for n in ("actor", "critic")}
+                state.changed = state.weights is not before
             gen_steps = sum(done[i].get("env_steps", 0) for i in done) + check_steps
             state.env_steps += gen_steps
             state.wall_s += time.perf_counter() - gen_start
@@ -371,6 +386,8 @@ def sweep(
                 "update_rule": sw.update,
                 "finetune_gain": _finetune_gain(done),
                 **check,
+                "update_effect": _update_effect(done),
+                "audit_env_steps": audit_steps,
             }
             write_part(run_dir, "generations", f"gen-{g:05d}", [gen_row])
             if state.best is not None:
@@ -414,6 +431,41 @@ def _finetune_gain(done: dict[int, dict[str, Any]]) -> float:
     """Mean over the generation's evaluated candidates of (return after fine-tuning − return before)."""
     gains = [r["fitness"] - r["return_before"] for r in done.values() if r["status"] != "failed"]
     return float(np.mean(gains)) if gains else math.nan
+
+
+def _audit(
+    done: dict[int, dict[str, Any]], zs: np.ndarray, seed: int, workers: list, attempts: int, state: _State
+) -> tuple[int, bool]:
+    """``sweep.audit_update``: the controller before the last update on this generation's bodies (``return_previous``).
+
+    Each body is scored from the fitness's own seeds, so ``return_before - return_previous`` is the update's effect on
+    that body alone. An update that kept the incumbent left the same weights: their figure is ``return_before``, no
+    evaluation. Before the first update (or from a state saved without the audit) there is nothing to compare
+    (NaN). Returns the env steps the evaluations took (they inform no search, so they count in no budget) and
+    whether they were interrupted.
+    """
+    import ray
+
+    if state.previous is None:
+        return 0, False
+    good = [i for i in sorted(done) if done[i]["status"] != "failed"]
+    if not state.changed:
+        for i in good:
+            done[i]["return_previous"] = done[i]["return_before"]
+        return 0, False
+    ref = ray.put(state.previous)
+    got = dispatch(good, lambda i, worker, _: worker.check.remote(ref, zs[i], seed), attempts, slots=workers,
+                   ping=lambda w: w.pid.remote(), label="sweep worker")  # fmt: skip
+    ran = {i: o.result for i, o in got.outcomes.items() if o.ok}
+    for i, r in ran.items():
+        done[i]["return_previous"] = r["return_mean"]
+    return sum(r["env_steps"] for r in ran.values()), got.interrupted
+
+
+def _update_effect(done: dict[int, dict[str, Any]]) -> float:
+    """Mean over the generation's audited bodies of (its controller − the one before the last update); NaN if none."""
+    diffs = [r["return_before"] - r["return_previous"] for r in done.values() if "return_previous" in r]
+    return float(np.mean(diffs)) if diffs else math.nan
 
 
 def fitness_seeds(seed: int, generation: int, scheme: str) -> int:
@@ -550,6 +602,7 @@ def _candidate_row(fixed: dict[str, Any], space: DesignSpace, g: int, i: int, z:
         "clip_l1": r.get("clip_l1", float(space.decode(z).clip_l1)),
         "fitness": r.get("fitness", nan),
         "return_before": r.get("return_before", nan),
+        "return_previous": r.get("return_previous", nan),
         "return_std": r.get("return_std", nan),
         "length_mean": r.get("length_mean", nan),
         "fell_fraction": r.get("fell_fraction", nan),
