@@ -591,6 +591,26 @@ def test_an_audited_sweep_scores_the_controller_before_each_update_on_the_next_b
     assert update_index(load_table(frozen, "candidates"))["index"].tolist() == [1.0, 1.0]
 
 
+def test_the_update_index_chains_same_body_ratios_and_its_collapse_ignores_the_bodies_drawn():
+    from coevo.analysis.inner_loop import collapse_ratio, update_collapse, update_index
+
+    # Bodies that halve every return in generation 7 (the controller unchanged, so return_previous halves too), and
+    # one update in generation 8 that costs the controller 10 % on the bodies it then meets.
+    before = [100.0] * 7 + [50.0, 45.0, 45.0]
+    previous = [np.nan, *before[1:]]  # unchanged weights: the same figure on the same bodies
+    previous[8] = 50.0  # the controller before generation 7's update, on generation 8's bodies
+    rows = [{"generation": g, "candidate": c, "status": "ok", "return_before": before[g],
+             "return_previous": previous[g], "fitness": before[g]} for g in range(10) for c in range(2)]  # fmt: skip
+    cand = pd.DataFrame(rows)
+    index = update_index(cand)
+    assert index["index"].tolist() == pytest.approx([1.0] * 8 + [0.9, 0.9])
+    assert update_collapse(cand) == pytest.approx(0.9)  # the rule's own loss
+    gens = pd.DataFrame({"generation": range(10), "mean_fitness": before})
+    assert collapse_ratio(gens) == pytest.approx(0.45)  # the generation means fell with the bodies as well
+    # Without the audit there is nothing to chain.
+    assert np.isnan(update_collapse(cand.assign(return_previous=np.nan)))
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [(["--generations", "0"], "--generations"), ([], "not a sweep folder")],
