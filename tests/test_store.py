@@ -101,10 +101,11 @@ def test_an_older_schema_version_reads_with_the_added_columns_as_nan(tmp_path):
     (tmp_path / "run" / "candidates").mkdir(parents=True)
     pq.write_table(pa.Table.from_pylist([row], schema=old.with_metadata(meta)), tmp_path / "run/candidates/g.parquet")
     got = store.load(tmp_path / "run", "candidates")
-    assert version == 4 and list(got.columns) == schema.names  # v2 gait metrics, v3 per-terrain returns, v4 platform
+    # v2 gait metrics, v3 per-terrain returns, v4 platform, v5 the audit's return_previous
+    assert version == 5 and list(got.columns) == schema.names
     assert got[added].isna().all(axis=None) and got.fitness.tolist() == [0.5]
     # A newer version than this coevo knows is refused, naming both.
     meta[b"coevo.schema_version"] = b"9"
     pq.write_table(pa.Table.from_pylist([row], schema=old.with_metadata(meta)), tmp_path / "run/candidates/g.parquet")
-    with pytest.raises(StoreError, match="schema version 9, this coevo reads versions 1 to 4"):
+    with pytest.raises(StoreError, match="schema version 9, this coevo reads versions 1 to 5"):
         store.load(tmp_path / "run", "candidates")
