@@ -553,7 +553,7 @@ def test_replay_of_a_frozen_sweep_under_its_start_controller_repeats_every_retur
 
 
 def test_an_audited_sweep_scores_the_controller_before_each_update_on_the_next_bodies(small_basis_file, tmp_path):
-    from coevo.analysis.inner_loop import update_index
+    from coevo.analysis.inner_loop import inner_loop_summary, update_effects
     from coevo.analysis.replay import replay
 
     runs = {a: tmp_path / a for a in ("plain", "audited")}
@@ -574,8 +574,11 @@ def test_an_audited_sweep_scores_the_controller_before_each_update_on_the_next_b
     assert g1.return_previous.tolist() == pytest.approx(start.frozen.tolist())
     assert g1.return_previous.tolist() != g1.return_before.tolist()
     assert gens.update_effect.iloc[1] == pytest.approx((g1.return_before - g1.return_previous).mean())
-    index = update_index(audited)
-    assert index["index"].tolist() == pytest.approx([1.0, g1.return_before.mean() / g1.return_previous.mean()])
+    assert update_effects(gens).tolist() == [gens.update_effect.iloc[1]]  # the one generation after a change
+    summary = inner_loop_summary(audited, gens)
+    assert summary["update_effect_mean"] == gens.update_effect.iloc[1]
+    assert summary["updates_worse"] == float(gens.update_effect.iloc[1] < 0)
+    assert np.isnan(inner_loop_summary(plain, plain_gens)["update_effect_mean"])  # no audit, no figure
     # A resumed sweep audits from the controllers its state kept: the same rows as the uninterrupted one.
     part = tmp_path / "part"
     sweep(tiny(small_basis_file, "sweep.update=best", "sweep.audit_update=true", "sweep.generations=1"), part)
@@ -588,27 +591,7 @@ def test_an_audited_sweep_scores_the_controller_before_each_update_on_the_next_b
     f1 = load_table(frozen, "candidates").query("generation == 1")
     assert f1.return_previous.tolist() == f1.return_before.tolist()
     assert (load_table(frozen, "generations").audit_env_steps == 0).all()
-    assert update_index(load_table(frozen, "candidates"))["index"].tolist() == [1.0, 1.0]
-
-
-def test_the_update_index_chains_same_body_ratios_and_its_collapse_ignores_the_bodies_drawn():
-    from coevo.analysis.inner_loop import collapse_ratio, update_collapse, update_index
-
-    # Bodies that halve every return in generation 7 (the controller unchanged, so return_previous halves too), and
-    # one update in generation 8 that costs the controller 10 % on the bodies it then meets.
-    before = [100.0] * 7 + [50.0, 45.0, 45.0]
-    previous = [np.nan, *before[1:]]  # unchanged weights: the same figure on the same bodies
-    previous[8] = 50.0  # the controller before generation 7's update, on generation 8's bodies
-    rows = [{"generation": g, "candidate": c, "status": "ok", "return_before": before[g],
-             "return_previous": previous[g], "fitness": before[g]} for g in range(10) for c in range(2)]  # fmt: skip
-    cand = pd.DataFrame(rows)
-    index = update_index(cand)
-    assert index["index"].tolist() == pytest.approx([1.0] * 8 + [0.9, 0.9])
-    assert update_collapse(cand) == pytest.approx(0.9)  # the rule's own loss
-    gens = pd.DataFrame({"generation": range(10), "mean_fitness": before})
-    assert collapse_ratio(gens) == pytest.approx(0.45)  # the generation means fell with the bodies as well
-    # Without the audit there is nothing to chain.
-    assert np.isnan(update_collapse(cand.assign(return_previous=np.nan)))
+    assert update_effects(load_table(frozen, "generations")).empty  # no update changed anything
 
 
 @pytest.mark.parametrize(

@@ -4,8 +4,8 @@ Both read the sweep's own tables. A candidate's *gain* is its return after fine-
 (``fitness - return_before``: the same body, seeds and episodes). The *collapse* figure is the lowest ratio of a
 generation's mean fitness to the best generation mean so far, once past a few warm-up generations. That figure moves
 with the bodies CMA-ES draws as much as with the controller; a sweep run with ``sweep.audit_update`` also scored the
-controller before each update on the next generation's bodies (``return_previous``), and chaining those same-body
-ratios gives the controller's own course, :func:`update_index`, whose collapse ratio is the update rule's alone.
+controller before each update on the next generation's bodies (``return_previous``), so each update's own effect
+there is measured apart from the draw (:func:`update_effects`).
 """
 
 from __future__ import annotations
@@ -43,32 +43,18 @@ def collapse_ratio(generations: pd.DataFrame, after: int = 5) -> float:
     return float((g.mean_fitness[late] / best[late]).min())
 
 
-def update_index(candidates: pd.DataFrame) -> pd.DataFrame:
-    """The shared controller's course over a sweep, measured on the bodies each generation sampled.
+def update_effects(generations: pd.DataFrame) -> pd.Series:
+    """Per generation whose controller the last update changed (``sweep.audit_update``): its ``update_effect``.
 
-    Per generation, ``ratio`` = mean ``return_before`` / mean ``return_previous`` over its audited bodies: the
-    controller this generation started from against the one before the last update, the same bodies and seeds.
-    ``index`` chains them from 1 at generation 0 (a chain index, as for prices whose basket changes), so it follows
-    the controller alone, not the draw of bodies. Without the audit (``sweep.audit_update`` off) the ratios are NaN
-    and so is the index from there on.
+    The mean over the generation's bodies of ``return_before - return_previous``: the new incumbent against the one
+    it replaced, on bodies neither was selected on, from the same seeds. Empty without the audit. Only single steps
+    are compared: chaining the steps' ratios into one course of the controller does not telescope, because each is
+    measured on other bodies and these controllers' returns depend on the body chaotically (README).
     """
-    ok = candidates[candidates.status != "failed"]
-    rows, index = [], 1.0
-    for g, sel in ok.groupby("generation", sort=True):
-        audited = sel[np.isfinite(sel.return_previous)] if "return_previous" in sel else sel.iloc[:0]
-        ratio = (audited.return_before.mean() / audited.return_previous.mean()) if len(audited) else math.nan
-        if g > 0:
-            index *= ratio
-        rows.append({"generation": int(g), "ratio": ratio, "index": index, "audited": len(audited)})
-    return pd.DataFrame(rows)
-
-
-def update_collapse(candidates: pd.DataFrame, after: int = 5) -> float:
-    """:func:`collapse_ratio` of :func:`update_index`: the lowest controller index / best so far past ``after``."""
-    idx = update_index(candidates)
-    if idx.empty:
-        return math.nan
-    return collapse_ratio(idx.rename(columns={"index": "mean_fitness"}), after)
+    if "audit_env_steps" not in generations:
+        return pd.Series(dtype=float)
+    changed = generations[generations.audit_env_steps.fillna(0) > 0].sort_values("generation")
+    return changed.set_index("generation").update_effect.dropna()
 
 
 def inner_loop_summary(candidates: pd.DataFrame, generations: pd.DataFrame) -> dict[str, Any]:
@@ -86,10 +72,18 @@ def inner_loop_summary(candidates: pd.DataFrame, generations: pd.DataFrame) -> d
         "last_mean": float(generations.sort_values("generation").mean_fitness.iloc[-1]),
         "best_fitness": float(ok.fitness.max()) if len(ok) else math.nan,
         "collapse_ratio": collapse_ratio(generations),
-        "update_collapse": update_collapse(candidates),
+        **_effects_summary(update_effects(generations)),
         "accepted": float(accepted.astype(float).mean())
         if accepted is not None and accepted.notna().any()
         else math.nan,
         "env_steps": int(generations.env_steps.max()),
         "wall_s": float(generations.wall_s.max()),
     }
+
+
+def _effects_summary(effects: pd.Series) -> dict[str, float]:
+    """Mean update effect ± 95 %, and the share of updates that left the controller worse on the next bodies."""
+    if effects.empty:
+        return {"update_effect_mean": math.nan, "update_effect_ci95": math.nan, "updates_worse": math.nan}
+    mean, half = ci95(effects.to_numpy())
+    return {"update_effect_mean": mean, "update_effect_ci95": half, "updates_worse": float((effects < 0).mean())}

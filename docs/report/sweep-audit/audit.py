@@ -1,0 +1,54 @@
+"""Per sweep run with ``sweep.audit_update``: the generation means' collapse beside each update's own effect.
+
+    python docs/report/sweep-audit/audit.py results/sweep40d/seed0:results/sweep40d/replay0.parquet ...
+
+Each argument is a sweep folder, optionally with ``:`` and the Parquet rows of ``coevo replay SWEEP --controller sde
+--out FILE`` (the start controller frozen on the same bodies). Writes ``sweeps.csv`` (one row per sweep) and
+``generations.csv`` (one row per sweep and generation) next to this file, and prints the first.
+"""
+
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+import coevo.results
+from coevo.analysis.inner_loop import collapse_ratio, finetune_gains, inner_loop_summary
+
+here = Path(__file__).parent
+rows, per_gen = [], []
+for arg in sys.argv[1:]:
+    run, _, replayed = arg.partition(":")
+    cand = coevo.results.load(run, "candidates")
+    gens = coevo.results.load(run, "generations").sort_values("generation")
+    s = inner_loop_summary(cand, gens)
+    row = {
+        "seed": int(gens.seed.iloc[0]),
+        "env_steps": s["env_steps"],
+        "audit_env_steps": int(gens.audit_env_steps.sum()),
+        "adopted": round(s["accepted"], 3),
+        "collapse": round(s["collapse_ratio"], 3),
+        "updates_audited": int((gens.audit_env_steps > 0).sum()),
+        "update_effect_mean": round(s["update_effect_mean"], 1),
+        "update_effect_ci95": round(s["update_effect_ci95"], 1),
+        "updates_worse": round(s["updates_worse"], 3),
+        "gain_mean": round(s["gain_mean"], 1),
+        "gain_fifths": " / ".join(f"{v:+.1f}" for v in finetune_gains(cand).gain_mean),
+        "mean_first": round(float(gens.mean_fitness.iloc[0]), 1),
+        "mean_last5": round(float(gens.mean_fitness.iloc[-5:].mean()), 1),
+    }
+    g = gens[["seed", "generation", "mean_fitness", "accepted", "check_incumbent", "check_candidate",
+              "update_effect", "audit_env_steps"]]  # fmt: skip
+    if replayed:
+        frozen = pd.read_parquet(replayed).groupby("generation")[["frozen", "return_before"]].mean().reset_index()
+        ratio = {c: collapse_ratio(frozen.rename(columns={c: "mean_fitness"})) for c in ("frozen", "return_before")}
+        edge = frozen.return_before - frozen.frozen
+        row |= {"collapse_frozen": round(ratio["frozen"], 3), "collapse_before": round(ratio["return_before"], 3),
+                "edge_mean": round(float(edge.mean()), 1), "edge_below": int((edge < 0).sum())}  # fmt: skip
+        g = g.merge(frozen.rename(columns={"return_before": "mean_return_before"}), on="generation")
+    rows.append(row)
+    per_gen.append(g)
+table = pd.DataFrame(rows)
+table.to_csv(here / "sweeps.csv", index=False)
+pd.concat(per_gen).to_csv(here / "generations.csv", index=False)
+print(table.T.to_string())
