@@ -527,13 +527,19 @@ def test_a_candidates_figures_are_its_seeds_not_its_workers_history(small_basis_
 def test_replay_of_a_frozen_sweep_under_its_start_controller_repeats_every_return_before(
     small_basis_file, tmp_path, capsys
 ):
+    from coevo.analysis.inner_loop import update_effects
     from coevo.analysis.replay import replay, replay_summary
 
     run = tmp_path / "frozen"
-    sweep(tiny(small_basis_file, "sweep.update=frozen"), run)
+    sweep(tiny(small_basis_file, "sweep.update=frozen", "sweep.audit_update=true"), run)
     table = replay(run, run / "controller", stream=None)
     cand = load_table(run, "candidates")
     assert len(table) == len(cand) == 2 * 3
+    # The audit: an update that left the weights as they were needs no evaluation; its figure is return_before.
+    c1 = cand.query("generation == 1")
+    assert c1.return_previous.tolist() == c1.return_before.tolist()
+    gens = load_table(run, "generations")
+    assert (gens.audit_env_steps == 0).all() and update_effects(gens).empty
     # The shared controller never changed, and each body meets its candidate's own starts: the same returns.
     assert table.frozen.tolist() == table.return_before.tolist()
     assert table.fitness.tolist() != table.frozen.tolist()  # fine-tuning moved the candidates' own figures
@@ -585,13 +591,6 @@ def test_an_audited_sweep_scores_the_controller_before_each_update_on_the_next_b
     sweep(tiny(small_basis_file, "sweep.update=best", "sweep.audit_update=true"), part, resume=True)
     again = load_table(part, "candidates").query("generation == 1").sort_values("candidate")
     assert again.return_previous.tolist() == g1.return_previous.tolist()
-    # An update that leaves the weights as they were needs no evaluation: its figure is return_before itself.
-    frozen = tmp_path / "frozen"
-    sweep(tiny(small_basis_file, "sweep.update=frozen", "sweep.audit_update=true"), frozen)
-    f1 = load_table(frozen, "candidates").query("generation == 1")
-    assert f1.return_previous.tolist() == f1.return_before.tolist()
-    assert (load_table(frozen, "generations").audit_env_steps == 0).all()
-    assert update_effects(load_table(frozen, "generations")).empty  # no update changed anything
 
 
 @pytest.mark.parametrize(
