@@ -454,12 +454,10 @@ def _audit(
             done[i]["return_previous"] = done[i]["return_before"]
         return 0, False
     ref = ray.put(state.previous)
-    got = dispatch(good, lambda i, worker, _: worker.check.remote(ref, zs[i], seed), attempts, slots=workers,
-                   ping=lambda w: w.pid.remote(), label="sweep worker")  # fmt: skip
-    ran = {i: o.result for i, o in got.outcomes.items() if o.ok}
+    ran, interrupted = _evaluate_as_is({i: (ref, zs[i]) for i in good}, seed, workers, attempts)
     for i, r in ran.items():
         done[i]["return_previous"] = r["return_mean"]
-    return sum(r["env_steps"] for r in ran.values()), got.interrupted
+    return sum(r["env_steps"] for r in ran.values()), interrupted
 
 
 def _update_effect(done: dict[int, dict[str, Any]]) -> float:
@@ -525,18 +523,28 @@ def _checked(
         }
     else:
         weights["incumbent"] = incumbent_ref
-    jobs = [(who, e) for who in weights for e in elite if (who, e) not in score]
-    got = dispatch(list(range(len(jobs))), lambda j, worker, _: worker.check.remote(weights[jobs[j][0]], zs[jobs[j][1]],
-                   seed), attempts, slots=workers, ping=lambda w: w.pid.remote(), label="sweep worker")  # fmt: skip
-    ran = [(jobs[j], o.result) for j, o in got.outcomes.items() if o.ok]
-    score |= {job: r["return_mean"] for job, r in ran}
-    steps = sum(r["env_steps"] for _, r in ran)
+    jobs = {(who, e): (weights[who], zs[e]) for who in weights for e in elite if (who, e) not in score}
+    ran, interrupted = _evaluate_as_is(jobs, seed, workers, attempts)
+    score |= {job: r["return_mean"] for job, r in ran.items()}
+    steps = sum(r["env_steps"] for r in ran.values())
     counted = [e for e in elite if ("candidate", e) in score and ("incumbent", e) in score]  # both scored
     candidate = [score["candidate", e] for e in counted] or [math.nan]
     incumbent = [score["incumbent", e] for e in counted] or [math.nan]
     figures = {"accepted": bool(np.mean(candidate) >= np.mean(incumbent)),
                "check_incumbent": float(np.mean(incumbent)), "check_candidate": float(np.mean(candidate))}  # fmt: skip
-    return figures, steps, got.interrupted
+    return figures, steps, interrupted
+
+
+def _evaluate_as_is(
+    jobs: dict[Any, tuple[Any, np.ndarray]], seed: int, workers: list, attempts: int
+) -> tuple[dict[Any, dict[str, Any]], bool]:
+    """Each job's weights (an object ref) evaluated without fine-tuning on its body ``z`` from ``seed``, on the workers.
+
+    Returns the figures of the jobs that ran (``return_mean``, ``env_steps``) and whether the run was interrupted.
+    """
+    got = dispatch(list(jobs), lambda key, worker, _: worker.check.remote(*jobs[key], seed), attempts, slots=workers,
+                   ping=lambda w: w.pid.remote(), label="sweep worker")  # fmt: skip
+    return {key: o.result for key, o in got.outcomes.items() if o.ok}, got.interrupted
 
 
 def _submit_candidate(ref: Any, zs: np.ndarray, eval_seed: int, seed0: int, i: int, worker: Any, attempt: int) -> Any:
