@@ -10,6 +10,7 @@ from pathlib import Path
 
 import matplotlib.image
 import numpy as np
+import pandas as pd
 import pytest
 from test_sweep import TINY as SWEEP_TINY
 from test_train import TINY as TRAIN_TINY
@@ -279,3 +280,26 @@ def test_the_body_by_terrain_matrix_averages_seeds_per_ground():
     m = terrain_matrix(study).set_index("entrant")
     assert list(m.index) == ["walk", "universal", "seed1-walk"]
     assert m.loc["walk", "walk"] == 2.0 and m.loc["walk", "seeds"] == 2 and m.loc["universal", "stair"] == 2.0
+
+
+def _stationary_sweep(spread: float, generations: int = 40, population: int = 8, seed: int = 1) -> pd.DataFrame:
+    """A candidates table whose every generation is drawn from one distribution: nothing in it gets worse."""
+    rng = np.random.default_rng(seed)
+    fitness = 1000.0 + spread * rng.standard_normal((generations, population))
+    return pd.DataFrame([{"generation": g, "candidate": c, "status": "ok", "fitness": fitness[g, c]}
+                         for g in range(generations) for c in range(population)])  # fmt: skip
+
+
+def test_the_collapse_that_sampling_alone_gives_falls_with_the_spread_and_the_length_of_a_sweep():
+    from coevo.analysis.inner_loop import collapse_ratio, noise_collapse
+
+    assert noise_collapse(_stationary_sweep(0.0)) == 1.0  # no spread: no generation mean is below another
+    tight, loose = noise_collapse(_stationary_sweep(100.0)), noise_collapse(_stationary_sweep(300.0))
+    assert 0.8 < tight < 1.0 and loose < tight - 0.1
+    assert noise_collapse(_stationary_sweep(300.0, population=16)) > loose  # a larger generation's mean is steadier
+    assert noise_collapse(_stationary_sweep(300.0, generations=20)) > loose  # fewer generations, fewer dips
+    assert np.isnan(noise_collapse(_stationary_sweep(300.0, generations=6)))  # none past generation 5
+    # It is what stationary sweeps' own collapse ratios are: their median over 200 such sweeps lies at it.
+    own = [collapse_ratio(_stationary_sweep(300.0, seed=s).groupby("generation", as_index=False).fitness.mean()
+                          .rename(columns={"fitness": "mean_fitness"})) for s in range(200)]  # fmt: skip
+    assert float(np.median(own)) == pytest.approx(loose, abs=0.03)

@@ -5,7 +5,8 @@ Both read the sweep's own tables. A candidate's *gain* is its return after fine-
 generation's mean fitness to the best generation mean so far, once past a few warm-up generations. That figure moves
 with the bodies CMA-ES draws as much as with the controller; a sweep run with ``sweep.audit_update`` also scored the
 controller before each update on the next generation's bodies (``return_previous``), so each update's own effect
-there is measured apart from the draw (:func:`update_effects`).
+there is measured apart from the draw (:func:`update_effects`). How low the figure falls from sampling alone, in a
+sweep whose generations never get worse, is :func:`noise_collapse`.
 """
 
 from __future__ import annotations
@@ -43,6 +44,26 @@ def collapse_ratio(generations: pd.DataFrame, after: int = 5) -> float:
     return float((g.mean_fitness[late] / best[late]).min())
 
 
+def noise_collapse(candidates: pd.DataFrame, after: int = 5, draws: int = 4000, seed: int = 0) -> float:
+    """The collapse ratio that sampling noise alone gives a sweep of this shape: a median over ``draws`` series.
+
+    Each series has one constant expected mean in every generation. A generation's mean is off it by the noise of
+    a mean of that generation's candidates: their sd over the square root of their number, relative to their mean.
+    The series have the sweep's length and noise, and nothing in them gets worse. A sweep's own
+    :func:`collapse_ratio` near this figure is no lower than a process that never degrades would show, and a
+    threshold above it is one that sampling alone mostly misses. NaN without a generation past ``after``.
+    """
+    ok = candidates[candidates.status != "failed"]
+    per = ok.groupby("generation").fitness.agg(["mean", "std", "count"]).sort_index()
+    late = per.index.to_numpy() > after
+    if not late.any():
+        return math.nan
+    cv = (per["std"] / np.sqrt(per["count"]) / per["mean"].abs()).fillna(0.0).to_numpy()
+    means = 1.0 + cv * np.random.default_rng(seed).standard_normal((draws, len(cv)))
+    best = np.maximum.accumulate(means, axis=1)
+    return float(np.median((means[:, late] / best[:, late]).min(axis=1)))
+
+
 def update_effects(generations: pd.DataFrame) -> pd.Series:
     """Per generation whose controller the last update changed (``sweep.audit_update``): its ``update_effect``.
 
@@ -72,6 +93,7 @@ def inner_loop_summary(candidates: pd.DataFrame, generations: pd.DataFrame) -> d
         "last_mean": float(generations.sort_values("generation").mean_fitness.iloc[-1]),
         "best_fitness": float(ok.fitness.max()) if len(ok) else math.nan,
         "collapse_ratio": collapse_ratio(generations),
+        "collapse_noise": noise_collapse(candidates),
         **_effects_summary(update_effects(generations)),
         "accepted": float(accepted.astype(float).mean())
         if accepted is not None and accepted.notna().any()
