@@ -51,7 +51,9 @@ def noise_collapse(candidates: pd.DataFrame, after: int = 5, draws: int = 4000, 
     a mean of that generation's candidates: their sd over the square root of their number, relative to their mean.
     The series have the sweep's length and noise, and nothing in them gets worse. A sweep's own
     :func:`collapse_ratio` near this figure is no lower than a process that never degrades would show, and a
-    threshold above it is one that sampling alone mostly misses. NaN without a generation past ``after``.
+    threshold above it is one that sampling alone mostly misses. Noise that a generation's candidates share (random
+    starts drawn anew each generation, ``sweep.eval_seeds: generation``) moves its mean as a whole and is not in
+    their spread: there the figure is an upper bound. NaN without a generation past ``after``.
     """
     ok = candidates[candidates.status != "failed"]
     per = ok.groupby("generation").fitness.agg(["mean", "std", "count"]).sort_index()

@@ -1,13 +1,13 @@
 """Per sweep run with ``sweep.audit_update``: the generation means' collapse beside each update's own effect.
 
-    python docs/report/sweep-audit/audit.py results/sweep40d/seed0:results/sweep40d/replay0.parquet ...
+    python docs/report/sweep-audit/audit.py [--out DIR] results/sweep40d/seed0:results/sweep40d/replay0.parquet ...
 
 Each argument is a sweep folder, optionally with ``:`` and the Parquet rows of ``coevo replay SWEEP --controller sde
 --out FILE`` (the start controller frozen on the same bodies). Writes ``sweeps.csv`` (one row per sweep) and
-``generations.csv`` (one row per sweep and generation) next to this file, and prints the first.
+``generations.csv`` (one row per sweep and generation) to DIR (default: next to this file), and prints the first.
 """
 
-import sys
+import argparse
 from pathlib import Path
 
 import pandas as pd
@@ -15,19 +15,24 @@ import pandas as pd
 import coevo.results
 from coevo.analysis.inner_loop import collapse_ratio, finetune_gains, inner_loop_summary
 
-here = Path(__file__).parent
+parser = argparse.ArgumentParser()
+parser.add_argument("--out", type=Path, default=Path(__file__).parent)
+parser.add_argument("sweeps", nargs="+")
+args = parser.parse_args()
 rows, per_gen = [], []
-for arg in sys.argv[1:]:
+for arg in args.sweeps:
     run, _, replayed = arg.partition(":")
     cand = coevo.results.load(run, "candidates")
     gens = coevo.results.load(run, "generations").sort_values("generation")
     s = inner_loop_summary(cand, gens)
     row = {
         "seed": int(gens.seed.iloc[0]),
+        "population": int(cand.groupby("generation").size().max()),
         "env_steps": s["env_steps"],
         "audit_env_steps": int(gens.audit_env_steps.sum()),
         "adopted": round(s["accepted"], 3),
         "collapse": round(s["collapse_ratio"], 3),
+        "collapse_noise": round(s["collapse_noise"], 3),
         "updates_audited": int((gens.audit_env_steps > 0).sum()),
         "update_effect_mean": round(s["update_effect_mean"], 1),
         "update_effect_ci95": round(s["update_effect_ci95"], 1),
@@ -39,6 +44,8 @@ for arg in sys.argv[1:]:
     }
     g = gens[["seed", "generation", "mean_fitness", "accepted", "check_incumbent", "check_candidate",
               "update_effect", "audit_env_steps"]]  # fmt: skip
+    spread = cand[cand.status != "failed"].groupby("generation").fitness.std().rename("sd_fitness")
+    g = g.merge(spread.reset_index(), on="generation")
     if replayed:
         frozen = pd.read_parquet(replayed).groupby("generation")[["frozen", "return_before"]].mean().reset_index()
         ratio = {c: collapse_ratio(frozen.rename(columns={c: "mean_fitness"})) for c in ("frozen", "return_before")}
@@ -49,6 +56,7 @@ for arg in sys.argv[1:]:
     rows.append(row)
     per_gen.append(g)
 table = pd.DataFrame(rows)
-table.to_csv(here / "sweeps.csv", index=False)
-pd.concat(per_gen).to_csv(here / "generations.csv", index=False)
+args.out.mkdir(parents=True, exist_ok=True)
+table.to_csv(args.out / "sweeps.csv", index=False)
+pd.concat(per_gen).to_csv(args.out / "generations.csv", index=False)
 print(table.T.to_string())
