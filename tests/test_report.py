@@ -290,8 +290,15 @@ def _stationary_sweep(spread: float, generations: int = 40, population: int = 8,
                          for g in range(generations) for c in range(population)])  # fmt: skip
 
 
+def _own_collapse(candidates: pd.DataFrame) -> float:
+    from coevo.analysis.inner_loop import collapse_ratio
+
+    means = candidates.groupby("generation", as_index=False).fitness.mean()
+    return collapse_ratio(means.rename(columns={"fitness": "mean_fitness"}))
+
+
 def test_the_collapse_that_sampling_alone_gives_falls_with_the_spread_and_the_length_of_a_sweep():
-    from coevo.analysis.inner_loop import collapse_ratio, noise_collapse
+    from coevo.analysis.inner_loop import noise_collapse
 
     assert noise_collapse(_stationary_sweep(0.0)) == 1.0  # no spread: no generation mean is below another
     tight, loose = noise_collapse(_stationary_sweep(100.0)), noise_collapse(_stationary_sweep(300.0))
@@ -300,6 +307,27 @@ def test_the_collapse_that_sampling_alone_gives_falls_with_the_spread_and_the_le
     assert noise_collapse(_stationary_sweep(300.0, generations=20)) > loose  # fewer generations, fewer dips
     assert np.isnan(noise_collapse(_stationary_sweep(300.0, generations=6)))  # none past generation 5
     # It is what stationary sweeps' own collapse ratios are: their median over 200 such sweeps lies at it.
-    own = [collapse_ratio(_stationary_sweep(300.0, seed=s).groupby("generation", as_index=False).fitness.mean()
-                          .rename(columns={"fitness": "mean_fitness"})) for s in range(200)]  # fmt: skip
+    own = [_own_collapse(_stationary_sweep(300.0, seed=s)) for s in range(200)]
     assert float(np.median(own)) == pytest.approx(loose, abs=0.03)
+
+
+def test_the_chance_of_a_collapse_from_sampling_alone_is_uniform_when_nothing_gets_worse_and_small_when_it_does():
+    from coevo.analysis.inner_loop import collapse_p
+
+    # Sweeps that never get worse: their own collapse is a typical draw of sampling, so its chance is spread evenly
+    # (10 x 32). With 8 candidates each generation's spread is itself uncertain, which widens the simulated series:
+    # the chance errs high there (conservative), so a small one is rarer than it would be.
+    def chances(**shape: int) -> np.ndarray:
+        sweeps = (_stationary_sweep(300.0, seed=s, **shape) for s in range(200))
+        return np.array([collapse_p(c, _own_collapse(c)) for c in sweeps])
+
+    of_32 = chances(generations=10, population=32)
+    assert 0.4 < of_32.mean() < 0.6 and 0.03 < (of_32 < 0.1).mean() < 0.15
+    of_8 = chances()
+    assert 0.5 < of_8.mean() < 0.7 and (of_8 < 0.1).mean() < 0.1
+    # A sweep with a real fall (every generation from 20 on 30 % lower): sampling alone almost never goes there.
+    fell = _stationary_sweep(100.0)
+    fell.loc[fell.generation >= 20, "fitness"] *= 0.7
+    assert collapse_p(fell, _own_collapse(fell)) < 0.01
+    assert collapse_p(fell, 1.0) == 1.0 and np.isnan(collapse_p(fell, float("nan")))
+    assert np.isnan(collapse_p(_stationary_sweep(300.0, generations=6), 0.5))  # none past generation 5

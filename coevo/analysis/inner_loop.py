@@ -6,7 +6,8 @@ generation's mean fitness to the best generation mean so far, once past a few wa
 with the bodies CMA-ES draws as much as with the controller; a sweep run with ``sweep.audit_update`` also scored the
 controller before each update on the next generation's bodies (``return_previous``), so each update's own effect
 there is measured apart from the draw (:func:`update_effects`). How low the figure falls from sampling alone, in a
-sweep whose generations never get worse, is :func:`noise_collapse`.
+sweep whose generations never get worse, is :func:`noise_collapse`; how likely sampling alone takes it as low as a
+sweep's own figure, :func:`collapse_p`.
 """
 
 from __future__ import annotations
@@ -55,15 +56,35 @@ def noise_collapse(candidates: pd.DataFrame, after: int = 5, draws: int = 4000, 
     starts drawn anew each generation, ``sweep.eval_seeds: generation``) moves its mean as a whole and is not in
     their spread: there the figure is an upper bound. NaN without a generation past ``after``.
     """
+    ratios = _noise_collapses(candidates, after, draws, seed)
+    return math.nan if ratios is None else float(np.median(ratios))
+
+
+def collapse_p(candidates: pd.DataFrame, ratio: float, after: int = 5, draws: int = 4000, seed: int = 0) -> float:
+    """The chance that sampling alone takes a sweep of this shape as low as ``ratio`` (its own collapse) or lower.
+
+    The share of :func:`noise_collapse`'s series, in which nothing gets worse, whose collapse ratio is at most
+    ``ratio``. A small figure says the sweep fell further than its generations' sampling explains: something got
+    worse (the controller or the bodies). Over sweeps that never get worse it is spread evenly at 32 candidates a
+    generation; at 8 it errs high (its mean over such sweeps is 0.6, not 0.5: each generation's spread is itself
+    uncertain, which widens the simulated series). Noise the candidates share is not in their spread (as for
+    :func:`noise_collapse`); there it errs low. NaN without a generation past ``after`` or a ratio.
+    """
+    ratios = _noise_collapses(candidates, after, draws, seed)
+    return math.nan if ratios is None or math.isnan(ratio) else float((ratios <= ratio).mean())
+
+
+def _noise_collapses(candidates: pd.DataFrame, after: int, draws: int, seed: int) -> np.ndarray | None:
+    """The collapse ratios of ``draws`` simulated series with the sweep's length and per-generation noise."""
     ok = candidates[candidates.status != "failed"]
     per = ok.groupby("generation").fitness.agg(["mean", "std", "count"]).sort_index()
     late = per.index.to_numpy() > after
     if not late.any():
-        return math.nan
+        return None
     cv = (per["std"] / np.sqrt(per["count"]) / per["mean"].abs()).fillna(0.0).to_numpy()
     means = 1.0 + cv * np.random.default_rng(seed).standard_normal((draws, len(cv)))
     best = np.maximum.accumulate(means, axis=1)
-    return float(np.median((means[:, late] / best[:, late]).min(axis=1)))
+    return (means[:, late] / best[:, late]).min(axis=1)
 
 
 def update_effects(generations: pd.DataFrame) -> pd.Series:
@@ -86,6 +107,7 @@ def inner_loop_summary(candidates: pd.DataFrame, generations: pd.DataFrame) -> d
     gain = (ok.fitness - ok.return_before).to_numpy()
     parts = finetune_gains(candidates)
     accepted = generations.get("accepted")
+    collapse = collapse_ratio(generations)
     return {
         "generations": int(generations.generation.nunique()),
         "gain_mean": float(gain.mean()) if len(gain) else math.nan,
@@ -94,8 +116,9 @@ def inner_loop_summary(candidates: pd.DataFrame, generations: pd.DataFrame) -> d
         "first_mean": float(generations.sort_values("generation").mean_fitness.iloc[0]),
         "last_mean": float(generations.sort_values("generation").mean_fitness.iloc[-1]),
         "best_fitness": float(ok.fitness.max()) if len(ok) else math.nan,
-        "collapse_ratio": collapse_ratio(generations),
+        "collapse_ratio": collapse,
         "collapse_noise": noise_collapse(candidates),
+        "collapse_p": collapse_p(candidates, collapse),
         **_effects_summary(update_effects(generations)),
         "accepted": float(accepted.astype(float).mean())
         if accepted is not None and accepted.notna().any()

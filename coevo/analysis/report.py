@@ -487,7 +487,7 @@ def inner_loop_table(sweeps: Sequence[Run]) -> pd.DataFrame:
         rows.append({"sweep": r.label, "update_rule": rule, "generations": s["generations"],
                      "gain_mean": round(s["gain_mean"], 1), "gain_worst_fifth": round(s["gain_min_part"], 1),
                      "improved": round(s["improved"], 2), "collapse_ratio": round(s["collapse_ratio"], 2),
-                     "collapse_noise": round(s["collapse_noise"], 2),
+                     "collapse_noise": round(s["collapse_noise"], 2), "collapse_p": round(s["collapse_p"], 3),
                      "update_effect": round(s["update_effect_mean"], 1),
                      "updates_worse": round(s["updates_worse"], 2),
                      "accepted": round(s["accepted"], 2)})  # fmt: skip

@@ -33,6 +33,7 @@ for arg in args.sweeps:
         "adopted": round(s["accepted"], 3),
         "collapse": round(s["collapse_ratio"], 3),
         "collapse_noise": round(s["collapse_noise"], 3),
+        "collapse_p": round(s["collapse_p"], 3),
         "updates_audited": int((gens.audit_env_steps > 0).sum()),
         "update_effect_mean": round(s["update_effect_mean"], 1),
         "update_effect_ci95": round(s["update_effect_ci95"], 1),
