@@ -1,10 +1,11 @@
-"""The final step of the 10 × 32 sweeps (README, 32 candidates a generation): their best bodies and the start body.
+"""The final step of the 10 × 32 sweeps (README, 32 candidates a generation): best and mean bodies, and the start.
 
     python docs/report/sweep-pop32/finals.py FINALS
 
 FINALS is the ``--out`` of ``coevo final RUN --controller sde --iterations 30 --episodes 8 --finetunes 4 --seed S
---set sim.threads=1 --set train.learn_threads=1`` for each sweep (RUN, S its seed) and for ``sde`` (the start body,
-S = 0, 1, 2). Writes ``final_bodies.csv`` and ``differences.csv`` next to this file and prints them.
+--set sim.threads=1 --set train.learn_threads=1`` for each sweep (RUN, S its seed), the same with ``--body mean``, and
+for ``sde`` (the start body, S = 0, 1, 2). Writes ``final_bodies.csv`` and ``differences.csv`` next to this file and
+prints them.
 """
 
 import sys
