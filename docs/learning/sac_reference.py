@@ -146,6 +146,11 @@ class Record(BaseCallback):
                 rows = [r for r in csv.DictReader(f) if int(r["env_steps"]) <= self.num_timesteps]
             self.episodes = [(int(r["env_steps"]), float(r["return"]), int(r["length"]), r["fell"] == "1")
                              for r in rows]  # fmt: skip
+        progress = self.out / "progress.csv"
+        if progress.exists():  # resumed: rows past the checkpoint are redone, so none is written twice
+            lines = progress.read_text().splitlines(keepends=True)
+            keep = [lines[0]] + [x for x in lines[1:] if int(x.split(",")[0]) <= self.num_timesteps]
+            progress.write_text("".join(keep))
         self._steps0 = self.num_timesteps
         self._next_row = self.num_timesteps + self.every
         self._next_save = self.num_timesteps + self.save_every
