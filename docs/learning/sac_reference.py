@@ -25,9 +25,17 @@ from MyoSuite's ``init`` start (walk's one reset, so one episode is every episod
 the checkpoint (with its replay buffer where one was saved, else an empty one); SIGTERM stops a run at its next
 step with a checkpoint that includes the replay buffer.
 
+``--env myosuite`` runs the same learner on MyoSuite's own ``myoLegWalk-v0``, as issue 296 did (``gym.make``, SB3's
+``Monitor`` and a ``DummyVecEnv`` of 16; MyoSuite 2.x applies its muscle sigmoid itself, so ``--actions`` does not
+apply). MyoSuite 2.8 pins MuJoCo 3.1.2 and gymnasium 0.29.1, so it goes in an environment of its own, where coevo is
+not imported:
+
+    python3 -m venv myo28 && myo28/bin/pip install myosuite==2.8.0 stable-baselines3==2.9.2
+    myo28/bin/python docs/learning/sac_reference.py --env myosuite --out results/sac/myosuite28-s0 --env-steps 3000000
+
 Time-outs (1000 steps) are stored as terminal transitions: the env resets finished episodes inside ``step`` and
 does not hand back the final observation, so a time-out is not bootstrapped. That errs low on episodes that reach
-the time-out, which none does early on.
+the time-out, which none does early on. (MyoSuite's env in SB3's ``DummyVecEnv`` does bootstrap them.)
 """
 
 from __future__ import annotations
@@ -46,11 +54,10 @@ import torch
 from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
-from coevo.sim.batch import SimConfig
-from coevo.sim.task import TaskConfig
-from coevo.sim.vecenv import MyoLegVecEnv
+# coevo is imported where its env is made: ``--env myosuite`` runs beside MyoSuite 2.8, whose MuJoCo (3.1.2) is
+# not coevo's.
 
 
 def excitation(actions: np.ndarray, mapping: str) -> np.ndarray:
@@ -64,6 +71,10 @@ class CoevoWalk(VecEnv):
     """coevo's batched MyoLeg env (one body for all envs) behind SB3's VecEnv contract."""
 
     def __init__(self, num_envs: int, seed: int, threads: int, actions: str, terrain: str = "walk") -> None:
+        from coevo.sim.batch import SimConfig
+        from coevo.sim.task import TaskConfig
+        from coevo.sim.vecenv import MyoLegVecEnv
+
         self.env = MyoLegVecEnv(terrain, SimConfig(num_envs=num_envs, threads=threads, seed=seed), TaskConfig())
         obs_dim = self.env.get_observations()["policy"].shape[1]
         self.actions = actions
@@ -122,6 +133,14 @@ class CoevoWalk(VecEnv):
         return [None] * self.num_envs
 
 
+def myosuite_walk(num_envs: int) -> VecEnv:
+    """Issue 296's env: MyoSuite's own ``myoLegWalk-v0`` (MyoSuite 2.x: its muscle sigmoid is inside), Monitored."""
+    from myosuite.utils import gym
+    from stable_baselines3.common.monitor import Monitor
+
+    return DummyVecEnv([lambda: Monitor(gym.make("myoLegWalk-v0")) for _ in range(num_envs)])
+
+
 class Record(BaseCallback):
     """Episodes to episodes.csv, a progress row every ``every`` env steps, a checkpoint every ``save_every``."""
 
@@ -159,8 +178,9 @@ class Record(BaseCallback):
     def _on_step(self) -> bool:
         for info in self.locals["infos"]:
             ep = info.get("episode")
-            if ep is not None:
-                self.episodes.append((self.num_timesteps, ep["r"], ep["l"], ep["fell"]))
+            if ep is not None:  # MyoSuite's Monitor: an episode that did not time out fell
+                fell = ep.get("fell", not info.get("TimeLimit.truncated", False))
+                self.episodes.append((self.num_timesteps, ep["r"], ep["l"], fell))
         if self.num_timesteps >= self._next_row:
             self._next_row += self.every
             self._progress()
@@ -214,8 +234,33 @@ class Record(BaseCallback):
         self._write_episodes()
 
 
+def evaluate_myosuite(model: SAC, norm: VecNormalize, episodes: int) -> dict:
+    """The deterministic policy in MyoSuite's own ``myoLegWalk-v0``, ``episodes`` episodes one after another."""
+    from myosuite.utils import gym
+
+    env = gym.make("myoLegWalk-v0")
+    ret, length, fell = [], [], []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=i)
+        total, n, done = 0.0, 0, False
+        while not done:
+            action, _ = model.predict(norm.normalize_obs(obs[None]), deterministic=True)
+            obs, r, terminated, truncated, _ = env.step(action[0])
+            total, n, done = total + float(r), n + 1, terminated or truncated
+        ret.append(total)
+        length.append(n)
+        fell.append(bool(terminated))
+    env.close()
+    return {"return": ret, "length": length, "fell": fell,
+            "mean_return": float(np.mean(ret)), "mean_length": float(np.mean(length))}  # fmt: skip
+
+
 def evaluate(model: SAC, norm: VecNormalize, episodes: int, mapping: str) -> dict:
     """The deterministic policy on ``episodes`` fresh envs, each stopped at its first end."""
+    from coevo.sim.batch import SimConfig
+    from coevo.sim.task import TaskConfig
+    from coevo.sim.vecenv import MyoLegVecEnv
+
     env = MyoLegVecEnv("walk", SimConfig(num_envs=episodes, threads=1, seed=0), TaskConfig())
     obs = env.reset()["policy"].numpy()
     done = np.zeros(episodes, bool)
@@ -255,13 +300,25 @@ def main() -> None:
         help="sigmoid: SAC acts in [-1, 1] through MyoSuite 1.x-2.x's muscle sigmoid, as the anchors did; "
         "linear: SB3 rescales [-1, 1] onto the excitations' [0, 1]",
     )
+    p.add_argument(
+        "--env",
+        choices=["coevo", "myosuite"],
+        default="coevo",
+        help="coevo: coevo's MyoLegVecEnv (MyoSuite 3's walk); myosuite: MyoSuite's own myoLegWalk-v0 in "
+        "SB3's DummyVecEnv, as issue 296 ran it (MyoSuite 2.8, in an environment of its own)",
+    )
     p.add_argument("--resume", action="store_true")
     p.add_argument("--save-replay", action="store_true", help="checkpoint the replay buffer too (GBs)")
     p.add_argument("--eval-episodes", type=int, default=8)
     args = p.parse_args()
+    if args.env == "myosuite" and args.actions != "sigmoid":
+        p.error("--env myosuite applies MyoSuite's own action mapping (its muscle sigmoid): --actions does not apply")
     torch.set_num_threads(args.torch_threads)
     args.out.mkdir(parents=True, exist_ok=True)
-    env = CoevoWalk(args.envs, args.seed, args.threads, args.actions)
+    if args.env == "myosuite":
+        env = myosuite_walk(args.envs)
+    else:
+        env = CoevoWalk(args.envs, args.seed, args.threads, args.actions)
     if args.resume:
         norm = VecNormalize.load(str(args.out / "vecnormalize.pkl"), env)
         model = SAC.load(args.out / "model.zip", env=norm, device="cpu")
@@ -279,7 +336,10 @@ def main() -> None:
             return
         record.save()
     norm.training = False
-    result = evaluate(model, norm, args.eval_episodes, args.actions)
+    if args.env == "myosuite":
+        result = evaluate_myosuite(model, norm, args.eval_episodes)
+    else:
+        result = evaluate(model, norm, args.eval_episodes, args.actions)
     result["env_steps"] = int(model.num_timesteps)
     (args.out / "eval.json").write_text(json.dumps(result, indent=1))
     print(f"[sac] eval: {result['mean_return']:.1f}, {result['mean_length']:.0f} steps", file=sys.stderr)
