@@ -21,7 +21,9 @@ It writes ``episodes.csv`` (every finished episode: env steps so far, return, le
 row per ~10 k env steps: R over the last 150 k, length, SAC's entropy coefficient, env steps/s), ``model.zip`` and
 ``vecnormalize.pkl`` at each checkpoint (every 100 k env steps; ``--save-replay`` adds the replay buffer, which
 at SB3's default of 1e6 transitions is ~3 GB), and at the end ``eval.json``: the deterministic policy's episodes
-from MyoSuite's ``init`` start (walk's one reset, so one episode is every episode). ``--resume`` continues from
+from MyoSuite's ``init`` start (walk's one reset, so one episode is every episode), with coevo's gait metrics
+(``--eval-policy sampled``: actions drawn as SAC explores, into ``eval-sampled.json``; ``--resume --env-steps 0``
+evaluates a checkpoint without training). ``--resume`` continues from
 the checkpoint (with its replay buffer where one was saved, else an empty one); SIGTERM stops a run at its next
 step with a checkpoint that includes the replay buffer.
 
@@ -209,7 +211,7 @@ class Record(BaseCallback):
         path = self.out / "progress.csv"
         new = not path.exists()
         with path.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(row))
+            w = csv.DictWriter(f, fieldnames=list(row), lineterminator="\n")  # as the trim on resume rewrites them
             if new:
                 w.writeheader()
             w.writerow(row)
@@ -220,7 +222,7 @@ class Record(BaseCallback):
     def _write_episodes(self) -> None:
         tmp = self.out / ".episodes.csv"
         with tmp.open("w", newline="") as f:
-            w = csv.writer(f)
+            w = csv.writer(f, lineterminator="\n")
             w.writerow(["env_steps", "return", "length", "fell"])
             w.writerows([(s, f"{r:.4f}", n, int(fell)) for s, r, n, fell in self.episodes])
         os.replace(tmp, self.out / "episodes.csv")
@@ -234,8 +236,8 @@ class Record(BaseCallback):
         self._write_episodes()
 
 
-def evaluate_myosuite(model: SAC, norm: VecNormalize, episodes: int) -> dict:
-    """The deterministic policy in MyoSuite's own ``myoLegWalk-v0``, ``episodes`` episodes one after another."""
+def evaluate_myosuite(model: SAC, norm: VecNormalize, episodes: int, sampled: bool = False) -> dict:
+    """The policy (its mean, or ``sampled``) in MyoSuite's own ``myoLegWalk-v0``, ``episodes`` one after another."""
     from myosuite.utils import gym
 
     env = gym.make("myoLegWalk-v0")
@@ -244,7 +246,7 @@ def evaluate_myosuite(model: SAC, norm: VecNormalize, episodes: int) -> dict:
         obs, _ = env.reset(seed=i)
         total, n, done = 0.0, 0, False
         while not done:
-            action, _ = model.predict(norm.normalize_obs(obs[None]), deterministic=True)
+            action, _ = model.predict(norm.normalize_obs(obs[None]), deterministic=not sampled)
             obs, r, terminated, truncated, _ = env.step(action[0])
             total, n, done = total + float(r), n + 1, terminated or truncated
         ret.append(total)
@@ -255,20 +257,26 @@ def evaluate_myosuite(model: SAC, norm: VecNormalize, episodes: int) -> dict:
             "mean_return": float(np.mean(ret)), "mean_length": float(np.mean(length))}  # fmt: skip
 
 
-def evaluate(model: SAC, norm: VecNormalize, episodes: int, mapping: str) -> dict:
-    """The deterministic policy on ``episodes`` fresh envs, each stopped at its first end."""
+def evaluate(model: SAC, norm: VecNormalize, episodes: int, mapping: str, sampled: bool = False) -> dict:
+    """The policy (its mean, or ``sampled``) on ``episodes`` fresh envs, each to its first end, with gait metrics."""
     from coevo.sim.batch import SimConfig
+    from coevo.sim.gait import GaitProbe, GaitTrace, gait_metrics, mean_metrics
     from coevo.sim.task import TaskConfig
     from coevo.sim.vecenv import MyoLegVecEnv
 
-    env = MyoLegVecEnv("walk", SimConfig(num_envs=episodes, threads=1, seed=0), TaskConfig())
+    task = TaskConfig()
+    env = MyoLegVecEnv("walk", SimConfig(num_envs=episodes, threads=1, seed=0), task)
     obs = env.reset()["policy"].numpy()
+    probe = GaitProbe(env.batch.model(0))
+    traces = [GaitTrace(dt=task.frame_skip * probe.timestep) for _ in range(episodes)]
+    for i, trace in enumerate(traces):
+        probe.sample(env.batch.datas[i], trace)
     done = np.zeros(episodes, bool)
     ret = np.zeros(episodes)
     length = np.zeros(episodes, int)
     fell = np.zeros(episodes, bool)
     for _ in range(env.max_episode_length):
-        action, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
+        action, _ = model.predict(norm.normalize_obs(obs), deterministic=not sampled)
         o, r, d, extras = env.step(torch.as_tensor(excitation(action, mapping)))
         live = ~done
         ret[live] += r.numpy()[live]
@@ -276,11 +284,15 @@ def evaluate(model: SAC, norm: VecNormalize, episodes: int, mapping: str) -> dic
         ended = d.numpy() & live
         fell[ended] = ~extras["time_outs"].numpy()[ended]
         done |= d.numpy()
+        for i in np.flatnonzero(~done):  # a finished env was reset inside step: its state is the next episode's
+            probe.sample(env.batch.datas[i], traces[i])
         obs = o["policy"].numpy()
         if done.all():
             break
+    gait = [gait_metrics(t) for t in traces]
     return {"return": ret.tolist(), "length": length.tolist(), "fell": fell.tolist(),
-            "mean_return": float(ret.mean()), "mean_length": float(length.mean())}  # fmt: skip
+            "mean_return": float(ret.mean()), "mean_length": float(length.mean()),
+            "gait": mean_metrics(gait), "gait_per_episode": gait}  # fmt: skip
 
 
 def main() -> None:
@@ -310,6 +322,13 @@ def main() -> None:
     p.add_argument("--resume", action="store_true")
     p.add_argument("--save-replay", action="store_true", help="checkpoint the replay buffer too (GBs)")
     p.add_argument("--eval-episodes", type=int, default=8)
+    p.add_argument(
+        "--eval-policy",
+        choices=["mean", "sampled"],
+        default="mean",
+        help="mean: the deterministic policy (eval.json); sampled: actions drawn as in training, torch seeded "
+        "--seed (eval-sampled.json)",
+    )
     args = p.parse_args()
     if args.env == "myosuite" and args.actions != "sigmoid":
         p.error("--env myosuite applies MyoSuite's own action mapping (its muscle sigmoid): --actions does not apply")
@@ -336,12 +355,15 @@ def main() -> None:
             return
         record.save()
     norm.training = False
+    sampled = args.eval_policy == "sampled"
+    torch.manual_seed(args.seed)
     if args.env == "myosuite":
-        result = evaluate_myosuite(model, norm, args.eval_episodes)
+        result = evaluate_myosuite(model, norm, args.eval_episodes, sampled)
     else:
-        result = evaluate(model, norm, args.eval_episodes, args.actions)
+        result = evaluate(model, norm, args.eval_episodes, args.actions, sampled)
     result["env_steps"] = int(model.num_timesteps)
-    (args.out / "eval.json").write_text(json.dumps(result, indent=1))
+    result["policy"] = args.eval_policy
+    (args.out / ("eval-sampled.json" if sampled else "eval.json")).write_text(json.dumps(result, indent=1))
     print(f"[sac] eval: {result['mean_return']:.1f}, {result['mean_length']:.0f} steps", file=sys.stderr)
 
 

@@ -1,0 +1,55 @@
+"""The SAC reference runs' learning curves beside coevo's PPO marks: ``docs/learning/sac.png``.
+
+    python docs/learning/plot_sac.py
+
+Reads the progress rows kept in ``docs/learning/sac-*/progress.csv`` (written by ``sac_reference.py``). PPO's marks
+are the README's table "Learning on walk with synergies" (fixed body, seed 0), not rerun here.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+
+HERE = Path(__file__).parent
+RUNS = {
+    "sac-fixed-s0": "SB3 SAC on coevo's env (MyoSuite 3's walk)",
+    "sac-myosuite28-s0": "SB3 SAC on MyoSuite 2.8's own myoLegWalk-v0",
+}
+# R over the last 150 k env steps at 0.5 M ... 3 M, from the README (fixed body, seed 0).
+PPO = {  # label: (marks, marker, colour)
+    "coevo PPO, fixed, synergies (the default)": ([633, 946, 1127, 1394, 1671, 1820], "o", "black"),
+    "coevo PPO, fixed, Gaussian per muscle (SAC's action space)": ([527, 847, 942, 985, 1038, 1054], "s", "grey"),
+}
+MARKS = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
+
+
+def main() -> None:
+    """Draw every kept SAC run's R(150 k) against env steps, and PPO's marks as points."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for name, label in RUNS.items():
+        path = HERE / name / "progress.csv"
+        if path.exists():
+            rows = pd.read_csv(path)
+            ax.plot(rows["env_steps"] / 1e6, rows["R_150k"], label=label)
+    for label, (values, marker, colour) in PPO.items():
+        ax.plot(MARKS, values, marker=marker, linestyle=":", color=colour, label=label)
+    ax.axhline(4000, color="tab:red", linewidth=0.8, linestyle="--", label="issue 13's target: 4,000 at 3 M")
+    ax.axvline(3.0, color="tab:red", linewidth=0.8, linestyle=":")
+    ax.set_xlabel("env steps (M)")
+    ax.set_ylabel("training return, last 150 k env steps")
+    ax.set_title("walk, fixed body, seed 0: SAC (one seed each) against coevo's PPO")
+    ax.set_xlim(0, None)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(HERE / "sac.png", dpi=110)
+
+
+if __name__ == "__main__":
+    main()
