@@ -295,6 +295,34 @@ def evaluate(model: SAC, norm: VecNormalize, episodes: int, mapping: str, sample
             "gait": mean_metrics(gait), "gait_per_episode": gait}  # fmt: skip
 
 
+class SacController:
+    """SAC's deterministic policy behind the two things coevo's renderer asks of a controller: ``cfg`` and ``act``."""
+
+    def __init__(self, model: SAC, norm: VecNormalize, mapping: str) -> None:
+        from coevo.experiment import ExperimentConfig
+
+        self.cfg = ExperimentConfig()  # the default task on walk: the env the policy was trained on
+        self.model, self.norm, self.mapping = model, norm, mapping
+
+    def act(self, obs: dict, policy: str = "mean") -> torch.Tensor:
+        """The excitations of the policy's mean for coevo's observation groups."""
+        action, _ = self.model.predict(self.norm.normalize_obs(obs["policy"].numpy()), deterministic=True)
+        return torch.as_tensor(excitation(action, self.mapping))
+
+
+def strip(model: SAC, norm: VecNormalize, mapping: str, out: Path, seconds: float = 10.0, n: int = 8) -> dict:
+    """``n`` frames evenly over the deterministic policy's first ``seconds`` on walk, side by side (a JPEG)."""
+    import matplotlib.image
+
+    from coevo.rl.render import frames
+
+    summary: dict = {}
+    images = list(frames(SacController(model, norm, mapping), None, "walk", seconds, 10.0, 320, 240, 0, summary))
+    images = [images[i] for i in np.unique(np.linspace(0, len(images) - 1, n).round().astype(int))]
+    matplotlib.image.imsave(out, np.concatenate(images, axis=1), pil_kwargs={"quality": 85})
+    return summary
+
+
 def main() -> None:
     """Train, checkpoint, evaluate."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -322,6 +350,8 @@ def main() -> None:
     p.add_argument("--resume", action="store_true")
     p.add_argument("--save-replay", action="store_true", help="checkpoint the replay buffer too (GBs)")
     p.add_argument("--eval-episodes", type=int, default=8)
+    p.add_argument("--frames", type=Path, help="also write 8 frames of the deterministic policy's first 10 s (JPEG; "
+                   "needs MUJOCO_GL=egl or osmesa, as coevo render does)")  # fmt: skip
     p.add_argument(
         "--eval-policy",
         choices=["mean", "sampled"],
@@ -332,6 +362,8 @@ def main() -> None:
     args = p.parse_args()
     if args.env == "myosuite" and args.actions != "sigmoid":
         p.error("--env myosuite applies MyoSuite's own action mapping (its muscle sigmoid): --actions does not apply")
+    if args.env == "myosuite" and args.frames is not None:
+        p.error("--frames draws coevo's env (through coevo's renderer): not with --env myosuite")
     torch.set_num_threads(args.torch_threads)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.env == "myosuite":
@@ -364,6 +396,9 @@ def main() -> None:
     result["env_steps"] = int(model.num_timesteps)
     result["policy"] = args.eval_policy
     (args.out / ("eval-sampled.json" if sampled else "eval.json")).write_text(json.dumps(result, indent=1))
+    if args.frames is not None:
+        shown = strip(model, norm, args.actions, args.frames)
+        print(f"[sac] frames: {args.frames} ({shown['seconds']:.1f} s, {shown['end']})", file=sys.stderr)
     print(f"[sac] eval: {result['mean_return']:.1f}, {result['mean_length']:.0f} steps", file=sys.stderr)
 
 
