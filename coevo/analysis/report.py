@@ -198,7 +198,7 @@ def _aggregate(summary: pd.DataFrame) -> pd.DataFrame:
 def _frames(run: Run, n: int, out: Path, missing: list[str]) -> dict[str, Any] | None:
     """``n`` frames of the run's design walking (a strip image) and that rollout's gait metrics."""
     from coevo.rl.evaluate import load_controller
-    from coevo.rl.render import RenderError, check_gl, frames
+    from coevo.rl.render import RenderError, check_gl, strip
 
     if run.checkpoint is None or run.design is None:
         return None
@@ -206,17 +206,10 @@ def _frames(run: Run, n: int, out: Path, missing: list[str]) -> dict[str, Any] |
         check_gl()
         ctl = load_controller(run.checkpoint)
         triads = ctl.space.decode(np.asarray(run.design["z"], dtype=float)).triads
-        summary: dict[str, Any] = {}
-        images = list(frames(ctl, triads, ctl.cfg.terrain, 1.5, 10.0, 320, 240, 0, summary))
-        images = [images[i] for i in np.unique(np.linspace(0, len(images) - 1, n).round().astype(int))]
+        return strip(ctl, triads, ctl.cfg.terrain, out / f"frames-{_slug(run.label)}.jpg", 1.5, n)
     except (RenderError, InputError) as err:
         missing.append(f"{run.label}: frames skipped ({err})")
         return None
-    import matplotlib.image
-
-    path = out / f"frames-{_slug(run.label)}.jpg"  # photographs: JPEG is a tenth of PNG's size
-    matplotlib.image.imsave(path, np.concatenate(images, axis=1), pil_kwargs={"quality": 85})
-    return {"image": path, **summary}
 
 
 def _final_of(rows: pd.DataFrame) -> float:

@@ -155,6 +155,31 @@ def render(
     return summary
 
 
+def strip(
+    controller: Controller,
+    triads: np.ndarray,
+    terrain: str,
+    out: str | Path,
+    seconds: float,
+    n: int = 8,
+    width: int = 320,
+    height: int = 240,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """``n`` frames evenly over the rollout's first ``seconds``, side by side in one image at ``out``.
+
+    Returns :func:`frames`' summary of the rollout with the image's path (``image``). A ``.jpg`` name gives JPEG,
+    which for these photographs is a tenth of PNG's size.
+    """
+    import matplotlib.image
+
+    summary: dict[str, Any] = {}
+    images = list(frames(controller, triads, terrain, seconds, 10.0, width, height, seed, summary))
+    images = [images[i] for i in np.unique(np.linspace(0, len(images) - 1, n).round().astype(int))]
+    matplotlib.image.imsave(out, np.concatenate(images, axis=1), pil_kwargs={"quality": 85})
+    return {"image": Path(out), **summary}
+
+
 def run_render_bench(seconds: float = 2.0, width: int = 640, height: int = 480) -> tuple[dict[str, Any], str]:
     """``coevo bench render``: MuJoCo's bare renderer (the ceiling) against ``coevo render``, in one run.
 

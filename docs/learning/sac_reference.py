@@ -20,11 +20,12 @@ Not part of coevo (SB3 is not a dependency):
 It writes ``episodes.csv`` (every finished episode: env steps so far, return, length, fell), ``progress.csv`` (one
 row per ~10 k env steps: R over the last 150 k, length, SAC's entropy coefficient, env steps/s), ``model.zip`` and
 ``vecnormalize.pkl`` at each checkpoint (every 100 k env steps; ``--save-replay`` adds the replay buffer, which
-at SB3's default of 1e6 transitions is ~3 GB), and at the end ``eval.json``: the deterministic policy's episodes
-from MyoSuite's ``init`` start (walk's one reset, so one episode is every episode), with coevo's gait metrics
-(``--eval-policy sampled``: actions drawn as SAC explores, into ``eval-sampled.json``; ``--resume --env-steps 0``
-evaluates a checkpoint without training). ``--resume`` continues from
-the checkpoint (with its replay buffer where one was saved, else an empty one); SIGTERM stops a run at its next
+at SB3's default of 1e6 transitions is ~3 GB), and at the end ``eval.json``: ``coevo eval``'s evaluation of the
+deterministic policy (``coevo.rl.evaluate.evaluate``, 8 episodes from MyoSuite's ``init`` start, walk's one reset,
+with gait metrics; ``--eval-policy sampled``: actions drawn as SAC explores, torch seeded ``--seed``, into
+``eval-sampled.json``; ``--in-myosuite``: the same episodes in MyoSuite 3's own gym env, one after another, into
+``eval-myosuite.json``; ``--resume --env-steps 0`` evaluates a checkpoint without training). ``--resume`` continues
+from the checkpoint (with its replay buffer where one was saved, else an empty one); SIGTERM stops a run at its next
 step with a checkpoint that includes the replay buffer.
 
 ``--env myosuite`` runs the same learner on MyoSuite's own ``myoLegWalk-v0``, as issue 296 did (``gym.make``, SB3's
@@ -257,46 +258,8 @@ def evaluate_myosuite(model: SAC, norm: VecNormalize, episodes: int, sampled: bo
             "mean_return": float(np.mean(ret)), "mean_length": float(np.mean(length))}  # fmt: skip
 
 
-def evaluate(model: SAC, norm: VecNormalize, episodes: int, mapping: str, sampled: bool = False) -> dict:
-    """The policy (its mean, or ``sampled``) on ``episodes`` fresh envs, each to its first end, with gait metrics."""
-    from coevo.sim.batch import SimConfig
-    from coevo.sim.gait import GaitProbe, GaitTrace, gait_metrics, mean_metrics
-    from coevo.sim.task import TaskConfig
-    from coevo.sim.vecenv import MyoLegVecEnv
-
-    task = TaskConfig()
-    env = MyoLegVecEnv("walk", SimConfig(num_envs=episodes, threads=1, seed=0), task)
-    obs = env.reset()["policy"].numpy()
-    probe = GaitProbe(env.batch.model(0))
-    traces = [GaitTrace(dt=task.frame_skip * probe.timestep) for _ in range(episodes)]
-    for i, trace in enumerate(traces):
-        probe.sample(env.batch.datas[i], trace)
-    done = np.zeros(episodes, bool)
-    ret = np.zeros(episodes)
-    length = np.zeros(episodes, int)
-    fell = np.zeros(episodes, bool)
-    for _ in range(env.max_episode_length):
-        action, _ = model.predict(norm.normalize_obs(obs), deterministic=not sampled)
-        o, r, d, extras = env.step(torch.as_tensor(excitation(action, mapping)))
-        live = ~done
-        ret[live] += r.numpy()[live]
-        length[live] += 1
-        ended = d.numpy() & live
-        fell[ended] = ~extras["time_outs"].numpy()[ended]
-        done |= d.numpy()
-        for i in np.flatnonzero(~done):  # a finished env was reset inside step: its state is the next episode's
-            probe.sample(env.batch.datas[i], traces[i])
-        obs = o["policy"].numpy()
-        if done.all():
-            break
-    gait = [gait_metrics(t) for t in traces]
-    return {"return": ret.tolist(), "length": length.tolist(), "fell": fell.tolist(),
-            "mean_return": float(ret.mean()), "mean_length": float(length.mean()),
-            "gait": mean_metrics(gait), "gait_per_episode": gait}  # fmt: skip
-
-
 class SacController:
-    """SAC's deterministic policy behind the two things coevo's renderer asks of a controller: ``cfg`` and ``act``."""
+    """SAC's policy behind coevo's controller contract (``cfg``, ``act``): coevo's evaluation and renderer run it."""
 
     def __init__(self, model: SAC, norm: VecNormalize, mapping: str) -> None:
         from coevo.experiment import ExperimentConfig
@@ -305,22 +268,14 @@ class SacController:
         self.model, self.norm, self.mapping = model, norm, mapping
 
     def act(self, obs: dict, policy: str = "mean") -> torch.Tensor:
-        """The excitations of the policy's mean for coevo's observation groups."""
-        action, _ = self.model.predict(self.norm.normalize_obs(obs["policy"].numpy()), deterministic=True)
-        return torch.as_tensor(excitation(action, self.mapping))
+        """The excitations of the policy's mean (``mean``) or of actions drawn as SAC explores (``sampled``).
 
-
-def strip(model: SAC, norm: VecNormalize, mapping: str, out: Path, seconds: float = 10.0, n: int = 8) -> dict:
-    """``n`` frames evenly over the deterministic policy's first ``seconds`` on walk, side by side (a JPEG)."""
-    import matplotlib.image
-
-    from coevo.rl.render import frames
-
-    summary: dict = {}
-    images = list(frames(SacController(model, norm, mapping), None, "walk", seconds, 10.0, 320, 240, 0, summary))
-    images = [images[i] for i in np.unique(np.linspace(0, len(images) - 1, n).round().astype(int))]
-    matplotlib.image.imsave(out, np.concatenate(images, axis=1), pil_kwargs={"quality": 85})
-    return summary
+        SAC draws from torch's global generator, which coevo's evaluation seeds for a sampled policy.
+        """
+        if policy not in ("mean", "sampled"):
+            raise ValueError(f"SAC's policy acts as its mean or sampled, not {policy!r}")
+        action, _ = self.model.predict(self.norm.normalize_obs(obs["policy"].numpy()), deterministic=policy == "mean")
+        return torch.as_tensor(excitation(action, self.mapping), dtype=torch.float32)
 
 
 def main() -> None:
@@ -352,6 +307,8 @@ def main() -> None:
     p.add_argument("--eval-episodes", type=int, default=8)
     p.add_argument("--frames", type=Path, help="also write 8 frames of the deterministic policy's first 10 s (JPEG; "
                    "needs MUJOCO_GL=egl or osmesa, as coevo render does)")  # fmt: skip
+    p.add_argument("--in-myosuite", action="store_true", help="evaluate in MyoSuite 3's own gym env, one episode "
+                   "after another, as coevo eval --in-myosuite does (eval-myosuite.json)")  # fmt: skip
     p.add_argument(
         "--eval-policy",
         choices=["mean", "sampled"],
@@ -362,6 +319,9 @@ def main() -> None:
     args = p.parse_args()
     if args.env == "myosuite" and args.actions != "sigmoid":
         p.error("--env myosuite applies MyoSuite's own action mapping (its muscle sigmoid): --actions does not apply")
+    if args.in_myosuite and (args.env == "myosuite" or args.eval_policy == "sampled"):
+        p.error("--in-myosuite runs coevo's env's policy in MyoSuite 3's own env, deterministically: not with "
+                "--env myosuite or --eval-policy sampled")  # fmt: skip
     if args.env == "myosuite" and args.frames is not None:
         p.error("--frames draws coevo's env (through coevo's renderer): not with --env myosuite")
     torch.set_num_threads(args.torch_threads)
@@ -388,18 +348,31 @@ def main() -> None:
         record.save()
     norm.training = False
     sampled = args.eval_policy == "sampled"
-    torch.manual_seed(args.seed)
+    name = "eval" + ("-myosuite" if args.in_myosuite else "") + ("-sampled" if sampled else "") + ".json"
+    body = np.ones((env.action_space.shape[0], 3))  # the fixed body: every muscle's triad at the model's own
     if args.env == "myosuite":
+        torch.manual_seed(args.seed)
         result = evaluate_myosuite(model, norm, args.eval_episodes, sampled)
-    else:
-        result = evaluate(model, norm, args.eval_episodes, args.actions, sampled)
+    else:  # coevo eval's evaluation, episodes from MyoSuite's init, with gait metrics
+        from coevo.rl.evaluate import evaluate, evaluate_in_myosuite
+
+        controller = SacController(model, norm, args.actions)
+        if args.in_myosuite:
+            result = evaluate_in_myosuite(controller, body, "walk", args.eval_episodes)
+        else:
+            result = evaluate(controller, body, "walk", args.eval_episodes, policy=args.eval_policy,
+                              noise_seed=args.seed)  # fmt: skip
     result["env_steps"] = int(model.num_timesteps)
     result["policy"] = args.eval_policy
-    (args.out / ("eval-sampled.json" if sampled else "eval.json")).write_text(json.dumps(result, indent=1))
+    (args.out / name).write_text(json.dumps(result, indent=1))
     if args.frames is not None:
-        shown = strip(model, norm, args.actions, args.frames)
+        from coevo.rl.render import strip
+
+        shown = strip(SacController(model, norm, args.actions), body, "walk", args.frames, 10.0)
         print(f"[sac] frames: {args.frames} ({shown['seconds']:.1f} s, {shown['end']})", file=sys.stderr)
-    print(f"[sac] eval: {result['mean_return']:.1f}, {result['mean_length']:.0f} steps", file=sys.stderr)
+    mean = result.get("return_mean", result.get("mean_return"))
+    length = result.get("length_mean", result.get("mean_length"))
+    print(f"[sac] eval ({name}): {mean:.1f}, {length:.0f} steps", file=sys.stderr)
 
 
 if __name__ == "__main__":
