@@ -451,6 +451,17 @@ def test_the_reward_scale_reaches_the_critic_but_not_the_reported_returns(tmp_pa
     assert runs[0.1]["loss_value"] < 0.05 * runs[1.0]["loss_value"]
 
 
+def test_an_update_that_diverges_stops_the_run_with_one_line_naming_it(tmp_path, capsys):
+    # Rewards scaled past float32's range overflow the value loss: PPO's first update leaves NaN weights, which
+    # without the check surface as torch's "normal expects all elements of std >= 0.0" at the next draw.
+    over = [*TINY, "train.iterations=3", "train.ppo.reward_scale=1e38"]
+    args = ["train", "--config", "fixed", "--out", str(tmp_path / "run")]
+    assert main([*args, *(x for kv in over for x in ("--set", kv))]) == 2
+    err = capsys.readouterr().err
+    assert "coevo train: error: PPO's update left" in err and "non-finite (actor." in err
+    assert len(err.strip().splitlines()) == 1
+
+
 def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys):
     run = tmp_path / "old"
     shutil.copytree(OLD_RUN, run)

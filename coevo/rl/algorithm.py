@@ -15,12 +15,17 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from coevo.config import from_dict
+from coevo.errors import InputError
 from coevo.experiment import DesignPolicyConfig
 from coevo.morphology.spaces import DesignConfig, DesignSpace, make_space
 from coevo.rl.design import DesignLearner
 
 # The algorithm-section keys DesignPPO takes beyond rsl-rl's PPO (stock PPO is given the section without them).
 EXTRA_KEYS = ("design", "meta", "learn_threads", "reward_scale")
+
+
+class LearnerDiverged(InputError):
+    """PPO's update left the controller's weights non-finite: the run stops, its last checkpoint kept."""
 
 
 class DesignPPO(PPO):
@@ -98,12 +103,35 @@ class DesignPPO(PPO):
         threads = torch.get_num_threads()
         torch.set_num_threads(self.learn_threads)
         try:
-            losses = super().update()
+            try:
+                losses = super().update()
+            except RuntimeError:  # a later mini-batch's draw from a distribution whose weights are NaN already
+                self.check_finite()
+                raise
+            self.check_finite()
             if self.designer is not None:
                 losses.update(self.designer.update())
         finally:
             torch.set_num_threads(threads)
         return losses
+
+    def check_finite(self) -> None:
+        """Raise :class:`LearnerDiverged` when an update has left a weight of the actor or critic non-finite.
+
+        Caught here, the run ends with one line naming it instead of torch's error at the next draw from the
+        policy, and the newest checkpoint on disk is the last one made before.
+        """
+        named = [*(("actor." + n, p) for n, p in self.actor.named_parameters()),
+                 *(("critic." + n, p) for n, p in self.critic.named_parameters())]  # fmt: skip
+        bad = [n for n, p in named if not bool(torch.isfinite(p).all())]
+        if bad:
+            raise LearnerDiverged(
+                f"PPO's update left {len(bad)} weight tensors of the controller non-finite ({', '.join(bad[:3])}) "
+                f"after {self.env_steps:,} env steps: the update diverged (e.g. the probability ratio, exp of a "
+                f"log-ratio summed over every muscle, overflowed where the step is large against the noise std); "
+                f"lower train.ppo.learning_rate, set train.ppo.schedule=adaptive, or check train.ppo.reward_scale. "
+                f"The checkpoints made before are kept"
+            )
 
     def design_summary(self) -> dict[str, np.ndarray]:
         """The design policy's mean latent and std now (empty for a 0-D space)."""
