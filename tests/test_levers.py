@@ -576,8 +576,10 @@ def test_a_linear_learning_rate_falls_over_the_run_and_a_resumed_run_keeps_it(tm
 
 
 @pytest.mark.parametrize(
-    ("name", "method"), [("sde", "sde"), ("fixed", "fixed"), ("sde-gaussian", "sde"), ("fixed-gaussian", "fixed")]
-)
+    ("name", "method"),
+    [("sde", "sde"), ("fixed", "fixed"), ("sde-gaussian", "sde"), ("fixed-gaussian", "fixed"), ("sde-sac", "sde"),
+     ("fixed-sac", "fixed")],
+)  # fmt: skip
 def test_shipped_controllers_load_by_name_with_their_own_basis(name, method, capsys, tmp_path, monkeypatch):
     from coevo.rl.shipped import manifest, shipped_controllers
 
@@ -588,6 +590,11 @@ def test_shipped_controllers_load_by_name_with_their_own_basis(name, method, cap
     controller = load_controller(name)
     if name == method:  # made with today's default networks, so a default sweep fine-tunes it
         assert controller.cfg.train.network == load("default" if method == "sde" else method).train.network
+    elif name.endswith("-sac"):  # SAC's policy distilled into coevo's actor: its excitation mapping and layers
+        assert (controller.cfg.train.network.distribution, controller.cfg.train.network.activation) == (
+            "sigmoid",
+            "relu",
+        )
     else:  # the controllers shipped before synergies became the default
         assert controller.cfg.train.network.distribution == "gaussian"
     if controller.space.dim:
@@ -598,6 +605,17 @@ def test_shipped_controllers_load_by_name_with_their_own_basis(name, method, cap
     # The evaluation is recorded in the user's results, never inside the package.
     assert sorted(shipped_controllers()[name].rglob("*")) == package_files
     assert len(list((tmp_path / "results" / "shipped" / name / "evaluations").glob("*.parquet"))) == 1
+
+
+@pytest.mark.parametrize("name", ["sde-sac", "fixed-sac"])
+def test_the_distilled_controllers_walk_on_the_unmodified_body(name):
+    # Issue 13's "It walks", from MyoSuite's init on walk: the episodes reach the 1000-step time-out without a fall,
+    # faster than 0.8 m/s with legs crossed at most a tenth of the time. (The PPO-trained controllers all fall.)
+    controller = load_controller(name)
+    result = evaluate(controller, controller.space.decode(np.zeros(controller.space.dim)).triads, "walk", episodes=8)
+    assert result["length_mean"] == 1000 and result["fell_fraction"] == 0
+    assert result["gait"]["speed"] >= 0.8 and result["gait"]["crossed_fraction"] <= 0.1
+    assert result["return_mean"] > 1e4
 
 
 def test_a_final_from_a_shipped_controller_records_it_by_name(tmp_path):
@@ -655,6 +673,12 @@ def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():
     # The networks decide between controllers of one method: a Gaussian config gets the Gaussian one.
     gaussian = load("default", [f"design.basis={sde / 'basis.npz'}", "train.network.distribution=gaussian"])
     assert fitting_controller(run_meta(gaussian, design_space(gaussian))) == shipped_controllers()["sde-gaussian"]
+    sac = [f"design.basis={sde / 'basis.npz'}", "train.network.distribution=sigmoid", "train.network.activation=relu",
+           "train.network.init_noise_std=0.1"]  # fmt: skip
+    assert (
+        fitting_controller(run_meta(load("default", sac), design_space(load("default", sac))))
+        == (shipped_controllers()["sde-sac"])
+    )
     direct = load("direct")
     assert fitting_controller(run_meta(direct, design_space(direct))) is None  # no direct controller shipped
 
