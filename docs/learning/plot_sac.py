@@ -19,6 +19,7 @@ import pandas as pd  # noqa: E402
 HERE = Path(__file__).parent
 RUNS = {
     "sac-fixed-s0": "SB3 SAC on coevo's env (MyoSuite 3's walk)",
+    "sac-fixed-s1": "SB3 SAC on coevo's env, seed 1",
     "sac-myosuite28-s0": "SB3 SAC on MyoSuite 2.8's own myoLegWalk-v0",
 }
 # R over the last 150 k env steps at 0.5 M ... 3 M, from the README (fixed body, seed 0).
