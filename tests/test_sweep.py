@@ -417,9 +417,31 @@ def test_a_check_from_fresh_seeds_evaluates_both_controllers_anew(small_basis_fi
     assert gens["fitness"].check_incumbent.tolist() == pytest.approx(before["fitness"])
     assert before["fresh"] == pytest.approx(before["fitness"])  # the fitness itself is untouched by the check
     assert all(abs(a - b) > 1e-6 for a, b in zip(gens["fresh"].check_incumbent, before["fresh"], strict=True))
-    # Its env steps count: both controllers on all 3 bodies, against the candidate on the 2 others.
+    # Its env steps count: both controllers on all 3 bodies afresh; on the fitness's seeds nothing runs, since the
+    # candidate's weights are the incumbent's and its figure on each body is that body's return_before.
     check = {s: gens[s].env_steps.diff().iloc[-1] - cands[s].query("generation == 1").env_steps.sum() for s in gens}
-    assert check["fresh"] > check["fitness"] > 0
+    assert check["fresh"] > check["fitness"] == 0
+    # Without fine-tuning the fitness is the evaluation before, run once: its 2 episodes' steps, not twice that.
+    for c in cands.values():
+        assert c.fitness.tolist() == c.return_before.tolist()
+        assert c.env_steps.tolist() == (c.length_mean * 2).round().astype(int).tolist()
+
+
+def test_the_walking_config_sweeps_the_walking_controller_scored_by_its_sampled_policy(tmp_path, capsys):
+    """``--config walking`` picks the shipped sde-sac and scores each body with it as it is, its policy sampled."""
+    from coevo.rl.shipped import shipped_controllers
+
+    basis = shipped_controllers()["sde-sac"] / "basis.npz"
+    short = ["sim.threads=1", "task.max_episode_steps=30", "sweep.generations=1", "sweep.population=3",
+             "sweep.workers=1", "sweep.eval_episodes=2", "sweep.update=checked", f"design.basis={basis}"]  # fmt: skip
+    result = sweep(load("walking", short), tmp_path / "w", stream=sys.stderr)
+    assert "fine-tuning the shipped sde-sac controller" in capsys.readouterr().err
+    assert result["controller"] == str(shipped_controllers()["sde-sac"] / "model_0.pt")
+    c, g = load_table(tmp_path / "w", "candidates"), load_table(tmp_path / "w", "generations")
+    assert c.fitness.tolist() == c.return_before.tolist() and g.accepted.tolist() == [True]
+    assert c.env_steps.sum() == g.env_steps.iloc[0]  # the check re-ran nothing: the weights never changed
+    # Sampled: the two episodes of a body differ (every deterministic episode from init is the same one).
+    assert (c.return_std > 0).all() and c.fitness.nunique() == 3
 
 
 def test_a_check_without_the_own_body_leaves_out_the_figure_the_candidate_was_picked_for(small_basis_file, tmp_path):

@@ -355,7 +355,8 @@ def sweep(
                 fresh = sw.check_seeds == "fresh"
                 check, check_steps, interrupted = _checked(done, zs, check_seeds(sw.seed, g) if fresh else eval_seed,
                                                            workers, sw.check_bodies, sw.attempts,
-                                                           ref if fresh else None, sw.check_own_body)  # fmt: skip
+                                                           ref if fresh else None, sw.check_own_body,
+                                                           sw.finetune_iterations > 0)  # fmt: skip
                 if interrupted:  # the generation is redone on resume, its candidate rows replaced
                     break
             # A rejected check keeps the incumbent; the generation's best design is tracked all the same.
@@ -494,6 +495,7 @@ def _checked(
     attempts: int,
     incumbent_ref: Any = None,
     own_body: bool = True,
+    finetuned: bool = True,
 ) -> tuple[dict[str, Any], int, bool]:
     """Update rule ``checked``: whether the best candidate's weights beat the incumbent on the best bodies.
 
@@ -503,8 +505,9 @@ def _checked(
     incumbent's weights, ``check_seeds: fresh``) both are evaluated anew on every elite body from ``seed``. Without
     ``own_body`` the best candidate's own body leaves the check: there its figure is the fitness it was picked for as
     the generation's highest (from the fitness's seeds, or on walk, whose every start is the same, from any), which
-    leans the comparison towards adopting it. Returns the figures, the env steps the check took, and whether it was
-    interrupted.
+    leans the comparison towards adopting it. Without fine-tuning (``finetuned`` False) the candidate's weights are
+    the incumbent's, and on the fitness's seeds the check runs nothing. Returns the figures, the env steps the check
+    took, and whether it was interrupted.
     """
     import ray
 
@@ -521,6 +524,8 @@ def _checked(
         score = {("candidate", best): done[best]["fitness"]} | {
             ("incumbent", e): done[e]["return_before"] for e in elite
         }
+        if not finetuned:  # the candidate's weights are the incumbent's: its figure on each body is that one
+            score |= {("candidate", e): done[e]["return_before"] for e in elite}
     else:
         weights["incumbent"] = incumbent_ref
     jobs = {(who, e): (weights[who], zs[e]) for who in weights for e in elite if (who, e) not in score}

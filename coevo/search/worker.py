@@ -112,7 +112,8 @@ class CandidateWorker:
 
         ``seed`` fixes the fine-tuning's noise and terrains, so a retried candidate repeats itself. ``before=False``
         skips the first evaluation (``return_before`` is NaN): an evaluation leaves torch's generator as it found
-        it (a sampled one forks it), so the fine-tuning and the figures after it are the same either way.
+        it (a sampled one forks it), so the fine-tuning and the figures after it are the same either way. Without
+        fine-tuning (``sweep.finetune_iterations`` 0) the fitness is the evaluation before, run once.
         """
         start = time.perf_counter()
         torch.manual_seed(seed)
@@ -127,9 +128,14 @@ class CandidateWorker:
         if sw.finetune_iterations:
             self.env.set_designs(decoded.triads, now=True)
             steps += self._finetune()
-        after = self._evaluate(decoded.triads, eval_seed)
-        steps += start_figures["env_steps"] + after["env_steps"]
-        diverged = self.env.diverged_total - diverged0 + start_figures["diverged"] + after["diverged"]
+        if sw.finetune_iterations or not before:
+            after = self._evaluate(decoded.triads, eval_seed)
+            steps += start_figures["env_steps"] + after["env_steps"]
+            diverged = self.env.diverged_total - diverged0 + start_figures["diverged"] + after["diverged"]
+        else:  # no fine-tuning: the same weights, seeds and episodes would run the evaluation before again
+            after = start_figures
+            steps += after["env_steps"]
+            diverged = after["diverged"]
         return {
             "fitness": after["return_mean"],
             "return_before": start_figures["return_mean"],

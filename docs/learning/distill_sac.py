@@ -11,8 +11,8 @@ policy into coevo's own checkpoint format (DAgger, Ross et al. 2011):
    their states spread; SAC's deterministic action labels every state visited; the student is fitted to all labels
    so far (mean squared error in the pre-activation, which is SAC's action in [-1, 1]).
 3. The round whose student's noisy episodes last longest (then whose deterministic one earns most) is kept, and
-   the critic is fitted to the discounted returns (``train.ppo.gamma``) of its
-   episodes, so that PPO starting from this checkpoint starts with a value function of this policy.
+   the critic is fitted to the discounted returns (``train.ppo.gamma``) of its episodes, so that PPO starting from
+   this checkpoint starts with a value function of this policy.
 
 The checkpoint is ``--base``'s (made by ``coevo train`` with the same config, one iteration) with the distilled
 actor, the fitted critic and a fresh optimiser state; it evaluates every round with ``coevo eval``'s evaluation.
