@@ -673,12 +673,8 @@ def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():
     # The networks decide between controllers of one method: a Gaussian config gets the Gaussian one.
     gaussian = load("default", [f"design.basis={sde / 'basis.npz'}", "train.network.distribution=gaussian"])
     assert fitting_controller(run_meta(gaussian, design_space(gaussian))) == shipped_controllers()["sde-gaussian"]
-    sac = [f"design.basis={sde / 'basis.npz'}", "train.network.distribution=sigmoid", "train.network.activation=relu",
-           "train.network.init_noise_std=0.1"]  # fmt: skip
-    assert (
-        fitting_controller(run_meta(load("default", sac), design_space(load("default", sac))))
-        == (shipped_controllers()["sde-sac"])
-    )
+    walking = load("walking", [f"design.basis={sde / 'basis.npz'}"])  # the distilled controllers' networks
+    assert fitting_controller(run_meta(walking, design_space(walking))) == shipped_controllers()["sde-sac"]
     direct = load("direct")
     assert fitting_controller(run_meta(direct, design_space(direct))) is None  # no direct controller shipped
 
