@@ -68,8 +68,9 @@ def test_shipped_configs_load_and_build_their_design_spaces(small_basis_file, mu
         assert make_space(cfg.design, muscle_names).dim == dim, name
     assert changes("random_starts") == {"task.random_start": True, "sweep.eval_policy": "expected",
                                         "sweep.eval_seeds": "fixed"}  # fmt: skip
-    assert changes("walking") == {"train.network.distribution": "sigmoid", "train.network.activation": "relu",
-                                  "train.network.init_noise_std": 0.1, "sweep.finetune_iterations": 0,
+    assert changes("walking") == {"train.init": "sde-sac", "train.network.distribution": "sigmoid",
+                                  "train.network.activation": "relu", "train.network.init_noise_std": 0.1,
+                                  "train.ppo.schedule": "adaptive", "sweep.finetune_iterations": 0,
                                   "sweep.eval_policy": "sampled", "sweep.eval_episodes": 8}  # fmt: skip
     cfg = load("no_symmetry")
     assert cfg.basis.symmetric is False and cfg.design.basis != load().design.basis

@@ -581,6 +581,25 @@ def test_train_init_takes_a_controller_made_before_newer_network_keys(tmp_path):
     assert out["env_steps"] == 32
 
 
+def test_the_walking_config_continues_the_walking_controller_at_the_kl_adaptive_rate(tmp_path):
+    """``coevo train --config walking`` starts from the shipped sde-sac (its weights and design policy), and its rate
+    is rsl-rl's adaptive one: moved off the configured 3e-4 by the first update's KL."""
+    from coevo.rl.shipped import shipped_controllers
+
+    shipped = shipped_controllers()["sde-sac"]
+    cfg = load("walking", ["sim.num_envs=4", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
+                           "train.iterations=2", f"design.basis={shipped / 'basis.npz'}"])  # fmt: skip
+    out = train(cfg, tmp_path / "w")
+    assert out["env_steps"] == 64
+    ours, start = checkpoint.read(tmp_path / "w"), checkpoint.read(shipped)
+    assert ours["coevo"]["meta"]["config"]["train"]["init"] == "sde-sac"
+    for name, value in start["actor_state_dict"].items():  # 4 Adam steps of at most 3e-4 from its weights
+        if "normalizer" not in name:
+            torch.testing.assert_close(ours["actor_state_dict"][name], value, atol=1e-2, rtol=0, msg=name)
+    table = store.load(tmp_path / "w", "training").sort_values("iteration")
+    assert table.learning_rate.iloc[-1] != pytest.approx(cfg.train.ppo.learning_rate)
+
+
 def test_train_init_may_cap_the_noise_of_a_controller_made_without_a_cap(tmp_path):
     """noise_std_max holds no weights, so a run started from the shipped Gaussian sde (made uncapped, its learned std
     ~1.4) may set it: the learned std comes over as it was and the policy's noise is read through the cap."""
