@@ -128,14 +128,12 @@ class CandidateWorker:
         if sw.finetune_iterations:
             self.env.set_designs(decoded.triads, now=True)
             steps += self._finetune()
-        if sw.finetune_iterations or not before:
-            after = self._evaluate(decoded.triads, eval_seed)
-            steps += start_figures["env_steps"] + after["env_steps"]
-            diverged = self.env.diverged_total - diverged0 + start_figures["diverged"] + after["diverged"]
-        else:  # no fine-tuning: the same weights, seeds and episodes would run the evaluation before again
-            after = start_figures
-            steps += after["env_steps"]
-            diverged = after["diverged"]
+        # No fine-tuning: the same weights, seeds and episodes would run the evaluation before again.
+        reuse = before and not sw.finetune_iterations
+        after = start_figures if reuse else self._evaluate(decoded.triads, eval_seed)
+        evaluations = [start_figures] if reuse else [start_figures, after]
+        steps += sum(e["env_steps"] for e in evaluations)
+        diverged = self.env.diverged_total - diverged0 + sum(e["diverged"] for e in evaluations)
         return {
             "fitness": after["return_mean"],
             "return_before": start_figures["return_mean"],

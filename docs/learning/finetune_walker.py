@@ -59,7 +59,6 @@ def run_lever(run: Path, overrides: list[str], table: pd.DataFrame, repeats: int
     cfg = load_config(ExperimentConfig, run / "config.yaml", [*DEFAULTS, *overrides])
     space = design_space(cfg)
     cfg, weights, _ = controller_weights(cfg, cfg.sweep.controller)
-
     worker = CandidateWorker(to_dict(cfg), 0, space)
     rows = []
     try:
