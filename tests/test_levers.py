@@ -1,6 +1,7 @@
 """The learning levers: action distributions, correlated noise and the MyoLeg mirror, on the real model and runner."""
 
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -311,26 +312,33 @@ def test_the_synergy_residual_is_the_block_gaussian_and_starts_as_the_pure_syner
 
 
 @pytest.mark.parametrize(
-    "dist",
+    "make",
     [
-        GaussianDistribution(80, init_std=1.4),
-        SynergyGaussianDistribution(80, groups=[i // 2 for i in range(80)], init_std=1.2),
-        ResidualSynergyDistribution(80, groups=[i // 2 for i in range(80)], init_std=1.2, residual=0.2),
-        HeteroscedasticGaussianDistribution(80, init_std=0.8, std_type="log"),
-        SigmoidGaussianDistribution(80, init_std=0.6),
-        LatticeDistribution(80, init_std=0.9, latent_dim=32, latent_share=0.5),
-        BetaDistribution(80, action_range=(0.0, 1.0)),
+        lambda: GaussianDistribution(80, init_std=1.4),
+        lambda: SynergyGaussianDistribution(80, groups=[i // 2 for i in range(80)], init_std=1.2),
+        lambda: ResidualSynergyDistribution(80, groups=[i // 2 for i in range(80)], init_std=1.2, residual=0.2),
+        lambda: HeteroscedasticGaussianDistribution(80, init_std=0.8, std_type="log"),
+        lambda: SigmoidGaussianDistribution(80, init_std=0.6),
+        lambda: LatticeDistribution(80, init_std=0.9, latent_dim=32, latent_share=0.5),
+        lambda: BetaDistribution(80, action_range=(0.0, 1.0)),
     ],
-    ids=lambda d: type(d).__name__,
+    ids=["Gaussian", "SynergyGaussian", "ResidualSynergy", "Heteroscedastic", "SigmoidGaussian", "Lattice", "Beta"],
 )
-def test_the_expected_excitation_is_the_mean_of_what_the_env_applies(dist):
+def test_the_expected_excitation_is_the_mean_of_what_the_env_applies(make):
+    # Built after the seed: a lattice's random projection would otherwise hang on what the collection ran before.
     torch.manual_seed(0)
+    dist = make()
     mlp_output = torch.randn(6, *np.atleast_1d(dist.input_dim))
-    expected = expected_excitation(dist, mlp_output)
+    expected = expected_excitation(dist, mlp_output).detach()
     assert expected.shape == (6, 80) and expected.min() >= 0.0 and expected.max() <= 1.0
     dist.update(mlp_output)
-    draws = torch.stack([dist.sample() for _ in range(20_000)]).clamp(0.0, 1.0)  # the env clips
-    torch.testing.assert_close(expected, draws.mean(dim=0), atol=0.012, rtol=0.0)  # 4 sd of a 20k-sample mean
+    draws = torch.stack([dist.sample() for _ in range(20_000)]).clamp(0.0, 1.0).detach()  # the env clips
+    # Each of the 480 means within 5 of its own standard errors (all of them by chance: p ~ 3e-4), or 1e-4 where the
+    # draws hardly ever leave a bound (no draw left it: a zero error); a bias of the size a wrong std gives (~0.05) is
+    # ~15 standard errors.
+    error = (expected - draws.mean(dim=0)).abs()
+    standard_error = draws.std(dim=0) / math.sqrt(len(draws))
+    assert (error <= 5.0 * standard_error + 1e-4).all(), f"worst: {(error / (standard_error + 1e-9)).max():.1f} se"
     # It is the noisy policy's average, not its clipped mean (which switches most of a wide Gaussian's muscles off).
     if isinstance(dist, (GaussianDistribution, LatticeDistribution)) and not isinstance(
         dist, SigmoidGaussianDistribution
