@@ -333,9 +333,9 @@ def test_the_expected_excitation_is_the_mean_of_what_the_env_applies(make):
     assert expected.shape == (6, 80) and expected.min() >= 0.0 and expected.max() <= 1.0
     dist.update(mlp_output)
     draws = torch.stack([dist.sample() for _ in range(20_000)]).clamp(0.0, 1.0).detach()  # the env clips
-    # Each of the 480 means within 5 of its own standard errors (all of them by chance: p ~ 3e-4), or 1e-4 where the
-    # draws hardly ever leave a bound (no draw left it: a zero error); a bias of the size a wrong std gives (~0.05) is
-    # ~15 standard errors.
+    # Each of the 480 means within 5 of its own standard errors (all of them by chance: p ~ 3e-4), plus 1e-4 for a
+    # muscle whose draws never left a bound (a zero standard error, while its exact mean is a hair off the bound); a
+    # bias of the size a wrong std gives (~0.05) is ~15 standard errors.
     error = (expected - draws.mean(dim=0)).abs()
     standard_error = draws.std(dim=0) / math.sqrt(len(draws))
     assert (error <= 5.0 * standard_error + 1e-4).all(), f"worst: {(error / (standard_error + 1e-9)).max():.1f} se"

@@ -129,9 +129,10 @@ class CandidateWorker:
             self.env.set_designs(decoded.triads, now=True)
             steps += self._finetune()
         # No fine-tuning: the same weights, seeds and episodes would run the evaluation before again.
-        reuse = before and not sw.finetune_iterations
-        after = start_figures if reuse else self._evaluate(decoded.triads, eval_seed)
-        evaluations = [start_figures] if reuse else [start_figures, after]
+        evaluations = [start_figures]
+        if not before or sw.finetune_iterations:
+            evaluations.append(self._evaluate(decoded.triads, eval_seed))
+        after = evaluations[-1]
         steps += sum(e["env_steps"] for e in evaluations)
         diverged = self.env.diverged_total - diverged0 + sum(e["diverged"] for e in evaluations)
         return {
