@@ -31,15 +31,16 @@ class NetworkConfig:
     actor_hidden: tuple[int, ...] = option((256, 256), "actor hidden layer sizes", ge=1)
     critic_hidden: tuple[int, ...] = option((256, 256), "critic hidden layer sizes", ge=1)
     activation: str = option("elu", "hidden activation", choices=("elu", "relu", "tanh", "selu", "lrelu"))
-    distribution: Literal["gaussian", "heteroscedastic", "beta", "correlated", "lattice", "sigmoid", "synergy"] = (
-        option(
-            "synergy",
-            "action distribution: gaussian (state-independent std), heteroscedastic (state-dependent std), beta "
-            "(samples inside [0, 1], never clipped), correlated (Gaussian noise correlated across muscles and in time "
-            "through random synergies), lattice (noise in the actor's latent, mapped to the muscles by its last "
-            "layer), sigmoid (a Gaussian pre-activation through MyoSuite's legacy muscle sigmoid, never clipped), "
-            "synergy (one Gaussian excitation per group of muscles whose lengths move together, as DynSyn)",
-        )
+    distribution: Literal[
+        "gaussian", "heteroscedastic", "beta", "correlated", "lattice", "sigmoid", "synergy", "squashed"
+    ] = option(
+        "synergy",
+        "action distribution: gaussian (state-independent std), heteroscedastic (state-dependent std), beta "
+        "(samples inside [0, 1], never clipped), correlated (Gaussian noise correlated across muscles and in time "
+        "through random synergies), lattice (noise in the actor's latent, mapped to the muscles by its last "
+        "layer), sigmoid (a Gaussian pre-activation through MyoSuite's legacy muscle sigmoid, never clipped), "
+        "synergy (one Gaussian excitation per group of muscles whose lengths move together, as DynSyn), squashed "
+        "(SAC's policy: a state-dependent Gaussian through tanh, then the muscle sigmoid; train.algorithm sac)",
     )
     init_noise_std: float = option(0.5, "initial std of the excitation noise (every distribution but beta)", gt=0)
     noise_std_max: float | None = option(
@@ -154,6 +155,30 @@ class PPOConfig:
 
 
 @dataclass(frozen=True)
+class SACConfig:
+    """coevo's soft actor-critic for the control actions (``train.algorithm: sac``, :mod:`coevo.rl.sac`).
+
+    The defaults are Stable-Baselines3's SAC, the learner of the published anchors on walk (README, "coevo's own SAC").
+    """
+
+    learning_rate: float = option(3e-4, "Adam learning rate of the actor, the two critics and the entropy coefficient",
+                                  gt=0)  # fmt: skip
+    buffer_size: int = option(1_000_000, "replay buffer capacity in transitions (the oldest are overwritten)", ge=1)
+    batch_size: int = option(256, "transitions per gradient step", ge=1)
+    updates_per_step: float = option(
+        1.0, "gradient steps per step of all envs (SB3's train_freq 1, gradient_steps 1: one per 16 transitions)", gt=0
+    )
+    gamma: float = option(0.99, "discount factor", gt=0, le=1)
+    tau: float = option(0.005, "Polyak rate of the target critics", gt=0, le=1)
+    init_entropy_coef: float = option(1.0, "entropy coefficient α at the start (then tuned to target_entropy)", gt=0)
+    target_entropy: float | None = option(None, "entropy α is tuned to (null: minus the number of actions)")
+    learning_starts: int = option(1000, "transitions in the buffer before the first gradient step", ge=1)
+    keep_replay: bool = option(
+        True, "write the replay buffer beside each checkpoint (replay.pt, up to ~2.9 GB at 1e6), so --resume keeps it"
+    )
+
+
+@dataclass(frozen=True)
 class SymmetryConfig:
     """rsl-rl's symmetry extension with coevo's MyoLeg mirror (:mod:`coevo.sim.mirror`): left and right swapped."""
 
@@ -204,6 +229,10 @@ class TrainConfig:
         1, "torch threads in the update (2 pays only with OMP_WAIT_POLICY=ACTIVE on a machine of its own)", ge=1
     )
     experiment: str | None = option(None, "results/<experiment>/<run>/ (default: the method name)")
+    algorithm: Literal["ppo", "sac"] = option(
+        "ppo",
+        "the control learner: rsl-rl's PPO, or coevo's soft actor-critic (train.sac; network.distribution squashed)",
+    )
     init: str | None = option(
         None,
         "a new run starts from this controller (a checkpoint, run folder or shipped name): actor, critic, their "
@@ -211,6 +240,7 @@ class TrainConfig:
     )
     network: NetworkConfig = section(NetworkConfig)
     ppo: PPOConfig = section(PPOConfig)
+    sac: SACConfig = section(SACConfig)
     symmetry: SymmetryConfig = section(SymmetryConfig)
     design_policy: DesignPolicyConfig = section(DesignPolicyConfig)
     assist: AssistConfig = section(AssistConfig)
@@ -219,6 +249,14 @@ class TrainConfig:
         """Cross-field checks."""
         if self.experiment is not None and (not self.experiment or "/" in self.experiment):
             raise ConfigError(f"config key '{prefix}.experiment': a folder name without '/', got {self.experiment!r}")
+        sac, squashed = self.algorithm == "sac", self.network.distribution == "squashed"
+        if sac != squashed:
+            raise ConfigError(
+                f"config key '{prefix}.network.distribution': SAC acts through the squashed distribution and only SAC "
+                f"does (train.algorithm {self.algorithm}, network.distribution {self.network.distribution})"
+            )
+        if sac and self.symmetry.enabled:
+            raise ConfigError(f"config key '{prefix}.symmetry': rsl-rl's symmetry extension is PPO's, not SAC's")
 
     def total_iterations(self, num_envs: int) -> int:
         """Iterations the budget allows: ``iterations``, or ``env_steps`` worth of rollouts."""

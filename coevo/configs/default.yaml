@@ -55,12 +55,14 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
   seed: 0
   learn_threads: 1     # torch threads in the update; rollout inference uses 1 (README: Training loop)
   experiment: null     # results/<experiment>/<run>/ (null: the method name, e.g. sde)
+  algorithm: ppo       # ppo (rsl-rl's) | sac (coevo's soft actor-critic, train.sac; README: coevo's own SAC)
   init: null           # start from this controller (a checkpoint, run folder or shipped name)
   network:
     actor_hidden: [256, 256]
     critic_hidden: [256, 256]
     activation: elu
     distribution: synergy        # synergy | gaussian | heteroscedastic | beta | correlated | lattice | sigmoid
+                                 # | squashed (SAC's: tanh, then the muscle sigmoid; train.algorithm sac only)
     init_noise_std: 0.5
     noise_std_max: null          # cap on the learned std (gaussian, correlated, sigmoid, synergy; null: none)
     noise_time_correlation: 0.9  # correlated: AR(1) coefficient per control step (0.9: ~10 steps, 0.1 s)
@@ -85,6 +87,17 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     clip_value_loss: false # rsl-rl's clipped value loss moves a value by at most `clip` per update: too slow here
     max_grad_norm: 1.0
     reward_scale: 1.0  # PPO learns from rewards times this; reported returns stay the task's
+  sac:                 # train.algorithm sac: SB3's SAC defaults (the anchors' learner); coevo/configs/sac.yaml
+    learning_rate: 0.0003  # Adam, for the actor, both critics and the entropy coefficient
+    buffer_size: 1000000   # transitions
+    batch_size: 256
+    updates_per_step: 1.0  # gradient steps per step of all envs (16 envs: one per 16 transitions)
+    gamma: 0.99
+    tau: 0.005             # Polyak rate of the target critics
+    init_entropy_coef: 1.0 # alpha at the start, then tuned to target_entropy
+    target_entropy: null   # null: minus the number of actions (-80)
+    learning_starts: 1000  # transitions in the buffer before the first gradient step
+    keep_replay: true      # replay.pt beside each checkpoint (~2.9 GB at 1e6), so --resume goes on with it
   symmetry:            # rsl-rl's symmetry extension with the MyoLeg mirror (coevo.sim.mirror)
     augmentation: false  # mirrored copies of every mini-batch (doubles the update)
     mirror_loss: 0.0   # weight of the mirror loss (0 = off)

@@ -175,6 +175,11 @@ def run_train_bench(
     """Measure the three rows (see the module docstring); return (figures, printable table)."""
     if iterations < 1 or rounds < 1 or naive_envs < 1:
         raise InputError("--iterations, --rounds and --naive-envs must be >= 1")
+    if cfg.train.algorithm != "ppo":
+        raise InputError(
+            "coevo bench train measures PPO's training loop against rsl-rl's on a gym loop; a SAC config is measured "
+            "by coevo bench learn (e.g. --config sac --config default: return, env steps/s and wall time)"
+        )
     design_space(cfg)  # basis and space errors before any work
     best: dict[str, dict[str, float]] = {}
     with tempfile.TemporaryDirectory(prefix="coevo-bench-train-") as tmp:

@@ -7,7 +7,8 @@ excitations inside their range instead of Gaussian samples clipped at 0 and 1. r
 correlated across muscles or in time, which the muscle-control literature finds decisive for over-actuated
 bodies (independent noise per muscle mostly cancels between antagonists; Lattice, DEP-RL), so
 :class:`CorrelatedGaussianDistribution` and :class:`LatticeDistribution` add it as ``Distribution`` subclasses,
-not a fork; :class:`SigmoidGaussianDistribution` maps a Gaussian through MyoSuite's legacy muscle sigmoid, and
+not a fork; :class:`SigmoidGaussianDistribution` maps a Gaussian through MyoSuite's legacy muscle sigmoid (and
+:class:`SquashedGaussianDistribution`, SAC's policy, through tanh first), and
 :class:`SynergyGaussianDistribution` samples one excitation per group of muscles whose lengths move together
 (DynSyn's representation, :mod:`coevo.morphology.synergy`).
 """
@@ -21,7 +22,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from rsl_rl.modules import BetaDistribution, GaussianDistribution
+from rsl_rl.modules import BetaDistribution, GaussianDistribution, HeteroscedasticGaussianDistribution
 from rsl_rl.modules.distribution import Distribution
 from torch import nn
 from torch.distributions import Normal
@@ -38,6 +39,7 @@ CLASSES = {
     "lattice": "coevo.rl.exploration:LatticeDistribution",
     "sigmoid": "coevo.rl.exploration:SigmoidGaussianDistribution",
     "synergy": "coevo.rl.exploration:SynergyGaussianDistribution",
+    "squashed": "coevo.rl.exploration:SquashedGaussianDistribution",
 }
 #: ``synergy`` with ``train.network.muscle_residual`` > 0.
 RESIDUAL_SYNERGY = "coevo.rl.exploration:ResidualSynergyDistribution"
@@ -60,6 +62,8 @@ def distribution_cfg(net: NetworkConfig) -> dict[str, Any]:
             cfg.update(class_name="coevo.rl.exploration:MuscleBetaDistribution", init_mean=net.beta_init_mean)
     elif net.distribution == "heteroscedastic":
         cfg.update(init_std=net.init_noise_std, std_type="log")  # a log head cannot go negative
+    elif net.distribution == "squashed":
+        cfg["init_std"] = net.init_noise_std  # its log-std head is clamped as SB3's SAC clamps it
     else:
         cfg["init_std"] = net.init_noise_std
         if net.noise_std_max is not None:  # gaussian, correlated, sigmoid or synergy (checked)
@@ -174,6 +178,72 @@ class SigmoidGaussianDistribution(GaussianDistribution):
         a = self._resolved(outputs)
         u = self.unsquash(a)
         log_jacobian = math.log(self.GAIN) + torch.log(a) + torch.log1p(-a)  # log da/du
+        return self._distribution.log_prob(u).sum(dim=-1) - log_jacobian.sum(dim=-1)
+
+
+class _TanhSigmoid(nn.Module):
+    """The excitation of a pre-activation through tanh and the muscle sigmoid, as a module (for export)."""
+
+    def forward(self, u: torch.Tensor) -> torch.Tensor:
+        return SquashedGaussianDistribution.squash(u[..., 0, :])
+
+
+class SquashedGaussianDistribution(HeteroscedasticGaussianDistribution):
+    """SAC's policy as the published anchors ran it: a state-dependent Gaussian over u, then tanh, then the sigmoid.
+
+    Stable-Baselines3's SAC squashes a Gaussian pre-activation u by tanh into an action a ∈ (−1, 1), and MyoSuite
+    1.x–2.x mapped every action to an excitation by its muscle sigmoid, e = 1 / (1 + exp(−5 (a − 0.5))), so
+    e ∈ (0.0006, 0.92). The actor's last layer gives u's mean and log-std (clamped to [−20, 2] as SB3 clamps it).
+    SAC (:mod:`coevo.rl.sac`) learns in a, as SB3 does: :meth:`tanh_sample` draws a by the reparameterisation with
+    its log-density. What the actor hands the env, what ``coevo eval`` runs and what it exports are excitations.
+    """
+
+    GAIN = SigmoidGaussianDistribution.GAIN
+    CENTRE = SigmoidGaussianDistribution.CENTRE
+    #: SB3's ``TanhBijector`` epsilon in log(1 − tanh(u)² + ε).
+    EPS = 1e-6
+
+    def __init__(self, output_dim: int, init_std: float = 1.0) -> None:
+        """``init_std``: the std every excitation's u starts at (SB3's log-std head starts near 0: std ≈ 1)."""
+        super().__init__(output_dim, init_std=init_std, std_range=(math.exp(-20.0), math.exp(2.0)), std_type="log")
+
+    @classmethod
+    def excitation(cls, a: torch.Tensor) -> torch.Tensor:
+        """The excitations of actions in (−1, 1): MyoSuite's legacy muscle sigmoid."""
+        return torch.sigmoid(cls.GAIN * (a - cls.CENTRE))
+
+    @classmethod
+    def squash(cls, u: torch.Tensor) -> torch.Tensor:
+        """Excitations of pre-activations."""
+        return cls.excitation(torch.tanh(u))
+
+    def tanh_sample(self, mlp_output: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparameterised draw of actions a = tanh(u) and their log-density summed over the muscles (SB3's)."""
+        self.update(mlp_output)
+        u = self._distribution.rsample()
+        a = torch.tanh(u)
+        log_prob = self._distribution.log_prob(u).sum(dim=-1) - torch.log(1.0 - a.square() + self.EPS).sum(dim=-1)
+        return a, log_prob
+
+    def sample(self) -> torch.Tensor:
+        """Excitations: a Gaussian draw of u, squashed."""
+        return self.squash(self._distribution.sample())
+
+    def deterministic_output(self, mlp_output: torch.Tensor) -> torch.Tensor:
+        """The excitation of the mean pre-activation."""
+        return self.squash(mlp_output[..., 0, :])
+
+    def as_deterministic_output_module(self) -> nn.Module:
+        """The squash of the mean, for export."""
+        return _TanhSigmoid()
+
+    def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+        """The log-density of excitations: the Gaussian's at their pre-activation, with both changes of variables."""
+        info = torch.finfo(outputs.dtype)
+        e = outputs.clamp(info.tiny, 1.0 - info.eps)
+        a = (self.CENTRE + (torch.log(e) - torch.log1p(-e)) / self.GAIN).clamp(-1.0 + info.eps, 1.0 - info.eps)
+        u = torch.atanh(a)
+        log_jacobian = math.log(self.GAIN) + torch.log(e) + torch.log1p(-e) + torch.log1p(-a.square())  # log de/du
         return self._distribution.log_prob(u).sum(dim=-1) - log_jacobian.sum(dim=-1)
 
 
@@ -554,14 +624,14 @@ def expected_excitation(distribution: Distribution, mlp_output: torch.Tensor) ->
     A deterministic policy that is the noisy policy's average, unlike the mean of a Gaussian whose samples the env
     clips: with most of the mass below 0 (PPO pushes the means there and grows the std) the clipped mean leaves a
     muscle off that the noisy policy fires through the tail. Gaussian distributions (rsl-rl's, heteroscedastic,
-    correlated and lattice, whose marginals these are): E[clip(x, 0, 1)]; the sigmoid: E[sigmoid(u)] by
-    Gauss–Hermite quadrature; Beta: its mean, which is in range already.
+    correlated and lattice, whose marginals these are): E[clip(x, 0, 1)]; the sigmoid and the squashed one: E[squash(u)]
+    by Gauss–Hermite quadrature; Beta: its mean, which is in range already.
     """
     if isinstance(distribution, BetaDistribution):
         return distribution.deterministic_output(mlp_output)
     distribution.update(mlp_output)
     mean, std = distribution.mean, distribution.std.expand_as(distribution.mean)
-    if isinstance(distribution, SigmoidGaussianDistribution):
+    if isinstance(distribution, (SigmoidGaussianDistribution, SquashedGaussianDistribution)):
         nodes, weights = (t.to(mean.dtype) for t in _HERMITE)
         u = mean[..., None] + math.sqrt(2.0) * std[..., None] * nodes
         return (distribution.squash(u) * weights).sum(dim=-1) / math.sqrt(math.pi)

@@ -121,6 +121,8 @@ class Runner(OnPolicyRunner):
     def save(self, path: str, infos: dict | None = None) -> None:
         """rsl-rl's save into a dot-named temporary file, renamed over ``path`` when complete."""
         replace_atomically(path, lambda tmp: super(Runner, self).save(str(tmp), infos))
+        if hasattr(self.alg, "save_replay"):  # an off-policy learner's buffer, beside its newest checkpoint
+            self.alg.save_replay(Path(path).parent, self.current_learning_iteration)
         if self.on_save is not None:
             self.on_save()
 
@@ -134,7 +136,13 @@ class Runner(OnPolicyRunner):
         self.restore(data)
         return data.get("infos") or {}
 
-    def restore(self, data: dict) -> None:
-        """Continue from a checkpoint already read: models, optimisers, design policy, counters, RNG states."""
+    def restore(self, data: dict) -> str | None:
+        """Continue from a checkpoint already read: models, optimisers, design policy, counters, RNG states.
+
+        An off-policy learner also refills its replay buffer from beside the checkpoint; what happened is returned.
+        """
         self.alg.load(data, None, True)
         self.current_learning_iteration = int(data["iter"]) + 1
+        if hasattr(self.alg, "restore_replay"):
+            return self.alg.restore_replay(Path(data["path"]).parent, int(data["iter"]))
+        return None

@@ -229,6 +229,39 @@ def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]
     """rsl-rl's runner dict for a config (a fresh dict each call: the runner mutates it)."""
     t, net, ppo = cfg.train, cfg.train.network, cfg.train.ppo
     groups = obs_groups(cfg)
+    design = {"space": to_dict(cfg.design), "policy": to_dict(t.design_policy)}
+    if t.algorithm == "sac":
+        algorithm = {
+            "class_name": "coevo.rl.sac:DesignSAC",
+            "sac": to_dict(t.sac),
+            "q_hidden": list(net.critic_hidden),
+            "activation": net.activation,
+            "design": design,
+            "meta": meta,
+            "learn_threads": t.learn_threads,
+        }
+    else:
+        algorithm = {
+            "class_name": "coevo.rl.algorithm:DesignPPO",
+            "num_learning_epochs": ppo.epochs,
+            "num_mini_batches": ppo.mini_batches,
+            "clip_param": ppo.clip,
+            "gamma": ppo.gamma,
+            "lam": ppo.lam,
+            "value_loss_coef": ppo.value_loss_coef,
+            "use_clipped_value_loss": ppo.clip_value_loss,
+            "entropy_coef": ppo.entropy_coef,
+            "learning_rate": ppo.learning_rate,
+            "max_grad_norm": ppo.max_grad_norm,
+            # rsl-rl knows fixed and adaptive; a linear rate is set each iteration (``_Recorder._schedule``).
+            "schedule": "adaptive" if ppo.schedule == "adaptive" else "fixed",
+            "desired_kl": ppo.desired_kl,
+            "reward_scale": ppo.reward_scale,
+            "design": design,
+            "meta": meta,
+            "learn_threads": t.learn_threads,
+            "symmetry_cfg": symmetry_cfg(t.symmetry),
+        }
     return {
         "num_steps_per_env": t.steps_per_env,
         "save_interval": t.checkpoint_every,
@@ -246,27 +279,7 @@ def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]
             "activation": net.activation,
             "obs_normalization": net.obs_normalization,
         },
-        "algorithm": {
-            "class_name": "coevo.rl.algorithm:DesignPPO",
-            "num_learning_epochs": ppo.epochs,
-            "num_mini_batches": ppo.mini_batches,
-            "clip_param": ppo.clip,
-            "gamma": ppo.gamma,
-            "lam": ppo.lam,
-            "value_loss_coef": ppo.value_loss_coef,
-            "use_clipped_value_loss": ppo.clip_value_loss,
-            "entropy_coef": ppo.entropy_coef,
-            "learning_rate": ppo.learning_rate,
-            "max_grad_norm": ppo.max_grad_norm,
-            # rsl-rl knows fixed and adaptive; a linear rate is set each iteration (``_Recorder._schedule``).
-            "schedule": "adaptive" if ppo.schedule == "adaptive" else "fixed",
-            "desired_kl": ppo.desired_kl,
-            "reward_scale": ppo.reward_scale,
-            "design": {"space": to_dict(cfg.design), "policy": to_dict(t.design_policy)},
-            "meta": meta,
-            "learn_threads": t.learn_threads,
-            "symmetry_cfg": symmetry_cfg(t.symmetry),
-        },
+        "algorithm": algorithm,
         "logger": "tensorboard",
         "check_for_nan": True,
     }
@@ -561,7 +574,9 @@ def _train(
     if not resume and cfg.train.init is not None:
         start_from(runner, cfg.train.init, meta)
     if resume:
-        runner.restore(saved)
+        replay = runner.restore(saved)
+        if replay is not None and stream is not None:
+            stream.write(f"{where}: {replay}\n")
         start_it = runner.current_learning_iteration
         writer.truncate("iteration", start_it - 1)
         recorder.last_return = _last_return(run_dir)  # what a resumed run that has nothing left to do reports

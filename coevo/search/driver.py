@@ -54,7 +54,7 @@ from coevo.rl.train import (
 )
 from coevo.search import cluster
 from coevo.search.dispatch import dispatch
-from coevo.search.worker import CandidateWorker, Weights, moments, to_numpy, to_tensors
+from coevo.search.worker import CandidateWorker, Weights, check_finetuning, moments, to_numpy, to_tensors
 from coevo.sim.gait import METRICS as GAIT_METRICS
 from coevo.sim.terrain import KINDS as TERRAIN_KINDS
 
@@ -309,6 +309,7 @@ def sweep(
     keep_basis(cfg, run_dir)
     keep_basis(cfg, run_dir / "shared")  # the shared controller's folder is read in the sweep's space anywhere
     cfg, weights, controller_from = _controller(cfg, run_dir, stream)
+    check_finetuning(cfg)
     meta = run_meta(cfg, space)
     if state is None:
         state = _State(0, _cma(space, _start_z(cfg, space, controller_from), cfg), weights, 0, 0.0, None)

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from coevo.config import from_dict
+from coevo.config import ConfigError, from_dict
 from coevo.experiment import ExperimentConfig, eval_episodes, make_env
 from coevo.morphology.spaces import DesignConfig, DesignSpace
 from coevo.rl.evaluate import Controller, evaluate
@@ -77,12 +77,23 @@ def load_moments(optimizer: torch.optim.Optimizer, arrays: dict[str, np.ndarray]
 _NOT_MEASURED = {"return_mean": math.nan, "env_steps": 0, "diverged": 0}
 
 
+def check_finetuning(cfg: ExperimentConfig) -> None:
+    """Refuse fine-tuning a SAC controller: the inner loop is PPO's (a SAC controller is evaluated as it is)."""
+    if cfg.train.algorithm == "sac" and cfg.sweep.finetune_iterations:
+        raise ConfigError(
+            f"config key 'sweep.finetune_iterations': the sweep fine-tunes with PPO, and this controller is SAC's "
+            f"(train.algorithm sac): set it to 0 to evaluate the controller as it is, got "
+            f"{cfg.sweep.finetune_iterations}"
+        )
+
+
 class CandidateWorker:
     """Fine-tunes the shared controller on one candidate body after another (see the module docstring)."""
 
     def __init__(self, cfg: dict[str, Any], worker_id: int, space: DesignSpace) -> None:
         os.environ.pop("WORLD_SIZE", None)  # else rsl-rl turns on multi-GPU mode
         base = from_dict(ExperimentConfig, cfg)
+        check_finetuning(base)
         sw = base.sweep
         threads = sw.worker_cpus
         torch.set_num_threads(threads)

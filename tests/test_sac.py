@@ -1,0 +1,189 @@
+"""coevo's soft actor-critic (``train.algorithm: sac``): its policy, replay buffer, update and runs, on tiny budgets."""
+
+import io
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+import torch.nn.functional as F
+from test_train import TINY
+
+from coevo.config import ConfigError
+from coevo.experiment import load, make_env
+from coevo.rl import checkpoint
+from coevo.rl.evaluate import evaluate, load_controller
+from coevo.rl.exploration import SquashedGaussianDistribution, expected_excitation
+from coevo.rl.runner import Runner
+from coevo.rl.sac import ReplayBuffer
+from coevo.rl.train import design_space, run_meta, runner_config, train
+
+# Small networks and a buffer that fills in the first iteration (4 envs x 8 steps), so every iteration learns.
+SAC = ["train.sac.batch_size=16", "train.sac.learning_starts=16", "train.sac.buffer_size=64"]
+
+
+def test_squashed_excitations_have_the_density_of_tanh_then_the_muscle_sigmoid():
+    from torch.distributions import AffineTransform, Normal, SigmoidTransform, TanhTransform, TransformedDistribution
+
+    torch.manual_seed(0)
+    dist = SquashedGaussianDistribution(80, init_std=0.7)
+    mlp_output = torch.stack([torch.randn(16, 80), torch.randn(16, 80).clamp(-1.0, 1.0) - 0.5], dim=-2)
+    dist.update(mlp_output)
+    mean, std = mlp_output[..., 0, :], mlp_output[..., 1, :].exp()
+    torch.testing.assert_close(dist.std, std)
+    e = dist.sample()
+    lo, hi = 1.0 / (1.0 + math.exp(7.5)), 1.0 / (1.0 + math.exp(-2.5))  # tanh's ±1 through the sigmoid
+    assert e.min() > lo - 1e-7 and e.max() < hi + 1e-7
+    g, c = SquashedGaussianDistribution.GAIN, SquashedGaussianDistribution.CENTRE
+    ref = TransformedDistribution(Normal(mean, std), [TanhTransform(), AffineTransform(-g * c, g), SigmoidTransform()])
+    inside = e.clamp(lo + 1e-4, hi - 1e-4)  # float32 resolves tanh's inverse only away from ±1
+    torch.testing.assert_close(dist.log_prob(inside), ref.log_prob(inside).sum(dim=-1), atol=2e-2, rtol=1e-4)
+    torch.testing.assert_close(dist.deterministic_output(mlp_output), torch.sigmoid(g * (torch.tanh(mean) - c)))
+    # SAC's own draw: actions a = tanh(u) with SB3's log-density, u the reparameterised draw (same seed, same u).
+    torch.manual_seed(1)
+    a, log_prob = dist.tanh_sample(mlp_output)
+    torch.manual_seed(1)
+    u = Normal(mean, std).rsample()
+    torch.testing.assert_close(a, torch.tanh(u))
+    exact = Normal(mean, std).log_prob(u).sum(-1) - (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
+    torch.testing.assert_close(log_prob, exact, atol=0.1, rtol=1e-4)  # SB3's 1e-6 inside log(1 - a²) aside
+    # The gradient reaches the mean and the log-std through the draw (the reparameterisation SAC's actor loss needs).
+    out = mlp_output.clone().requires_grad_(True)
+    a, log_prob = dist.tanh_sample(out)
+    (a.sum() + log_prob.sum()).backward()
+    assert out.grad[..., 0, :].abs().sum() > 0 and out.grad[..., 1, :].abs().sum() > 0
+
+
+def test_the_expected_excitation_of_the_squashed_policy_is_the_mean_of_its_draws():
+    torch.manual_seed(0)
+    dist = SquashedGaussianDistribution(80, init_std=0.8)
+    mlp_output = torch.stack([torch.randn(6, 80), 0.3 * torch.randn(6, 80) - 0.7], dim=-2)  # std 0.2-1
+    expected = expected_excitation(dist, mlp_output)
+    dist.update(mlp_output)
+    draws = torch.stack([dist.sample() for _ in range(20_000)])
+    error = (expected - draws.mean(dim=0)).abs()
+    assert (error <= 5.0 * draws.std(dim=0) / math.sqrt(len(draws)) + 1e-4).all()
+
+
+def test_the_replay_buffer_pairs_each_transition_with_the_observation_after_it():
+    buffer = ReplayBuffer(capacity=12, num_envs=3, obs_dim=2, action_dim=1)  # 4 rows of 3 envs
+    for t in range(7):  # wraps: rows hold steps 3..6
+        obs = torch.tensor([[10.0 * t + e, -1.0] for e in range(3)])
+        buffer.add(obs, torch.full((3, 1), float(t)), torch.full((3,), float(t)), torch.zeros(3), obs + 10.0)
+    assert len(buffer) == 12
+    obs, actions, rewards, ends, next_obs = buffer.sample(500, torch.Generator().manual_seed(0))
+    step = actions[:, 0]
+    assert set(step.tolist()) == {3.0, 4.0, 5.0, 6.0}  # the oldest steps were overwritten
+    torch.testing.assert_close(rewards, step)
+    torch.testing.assert_close(obs[:, 0] // 10, step)  # the env's own row
+    torch.testing.assert_close(next_obs[:, 0], obs[:, 0] + 10.0)  # the same env, one step on
+    assert (ends == 0).all()
+
+
+@pytest.fixture
+def sac_runner():
+    cfg = load("sac", [*TINY, *SAC, "design.space=fixed"])
+    env = make_env(cfg)
+    runner = Runner(env, runner_config(cfg, run_meta(cfg, design_space(cfg))), None, lambda rec: None)
+    yield runner
+    env.close()
+
+
+def test_a_sac_step_learns_the_critics_and_moves_their_targets_by_tau(sac_runner):
+    alg, env = sac_runner.alg, sac_runner.env
+    obs = env.get_observations()
+    with torch.inference_mode():
+        for _ in range(8):
+            e = alg.act(obs)
+            assert e.min() > 0.0 and e.max() < 0.93  # excitations, as the squashed policy gives them
+            obs, rewards, dones, extras = env.step(e)
+            alg.process_env_step(obs, rewards, dones, extras)
+    assert len(alg.replay) == 32 and alg.env_steps == 32
+    before = [p.detach().clone() for p in alg.q.parameters()]
+    target_before = [p.detach().clone() for p in alg.q_target.parameters()]
+    log_alpha = float(alg.log_alpha.detach())
+    losses = alg.gradient_step()
+    assert all(math.isfinite(v) for v in losses.values())
+    tau = alg.sac.tau
+    for t_old, new, t_new in zip(target_before, alg.q.parameters(), alg.q_target.parameters(), strict=True):
+        torch.testing.assert_close(t_new, (1.0 - tau) * t_old + tau * new.detach())
+    assert any(not torch.equal(o, n) for o, n in zip(before, alg.q.parameters(), strict=True))
+    # The policy's entropy starts far above -80 (std 1 before tanh), so α is tuned down.
+    assert float(alg.log_alpha.detach()) < log_alpha
+    # Repeated steps on a buffer that does not change fit the critics to their targets.
+    first = losses["value"]
+    for _ in range(60):
+        last = alg.gradient_step()["value"]
+    assert last < first
+
+
+def test_sac_trains_checkpoints_resumes_and_evaluates(small_basis_file, tmp_path):
+    run = tmp_path / "run"
+    cfg = load("sac", [*TINY, *SAC, f"design.basis={small_basis_file}"])  # SDE: the design policy beside SAC
+    out = train(cfg, run)
+    first = checkpoint.read(run)
+    assert first["iter"] == 1 and first["sac"]["gradient_steps"] == 2 * 8
+    saved = torch.load(run / "replay.pt", weights_only=True)
+    assert saved["iteration"] == 1 and saved["buffer"]["filled"] == 16  # 2 iterations x 8 steps: full at 64 / 4 envs
+    more = load("sac", [*TINY, *SAC, f"design.basis={small_basis_file}", "train.iterations=3"])
+    told = io.StringIO()
+    out = train(more, run, resume=True, stream=told)
+    assert "replay buffer of 64 transitions restored" in told.getvalue()
+    rows = pd.read_parquet(run / "training").sort_values("iteration")
+    assert rows["iteration"].tolist() == [0, 1, 2] and out["env_steps"] == 3 * 4 * 8
+    assert (rows["action_clipped"] == 0).all() and np.isfinite(rows["loss_value"]).all()
+    assert checkpoint.read(run)["sac"]["gradient_steps"] == 3 * 8  # the counters went on from the checkpoint
+    assert len(rows["design_mean"].iloc[-1]) == 15  # the spectral latent's design policy learned beside SAC
+    controller = load_controller(run)
+    for policy in ("mean", "sampled", "expected"):
+        result = evaluate(controller, controller.space.decode(controller.default_z()).triads, "walk", episodes=2,
+                          policy=policy)  # fmt: skip
+        assert result["episodes"] == 2 and math.isfinite(result["return_mean"])
+
+
+def test_a_sac_config_is_checked_before_any_work():
+    with pytest.raises(ConfigError, match="squashed"):
+        load("sac", ["train.network.distribution=synergy"])
+    with pytest.raises(ConfigError, match="squashed"):
+        load("default", ["train.network.distribution=squashed"])
+    with pytest.raises(ConfigError, match="symmetry"):
+        load("sac", ["train.symmetry.augmentation=true"])
+    with pytest.raises(ConfigError, match="batch_size"):
+        load("sac", ["train.sac.batch_size=0"])
+
+
+def test_a_sweep_scores_bodies_with_a_sac_controller_as_it_is_and_refuses_to_fine_tune_it(small_basis_file, tmp_path):
+    from coevo.results import load as load_table
+    from coevo.search.driver import sweep
+
+    base = [*TINY, *SAC, f"design.basis={small_basis_file}"]
+    train(load("sac", base), tmp_path / "sac")
+    short = [*base, f"sweep.controller={tmp_path / 'sac'}", "sweep.generations=1", "sweep.population=3",
+             "sweep.workers=1", "sweep.eval_episodes=2", "sweep.worker_envs=4"]  # fmt: skip
+    with pytest.raises(ConfigError, match="finetune_iterations"):
+        sweep(load("sac", short), tmp_path / "refused")
+    sweep(load("sac", [*short, "sweep.finetune_iterations=0"]), tmp_path / "w")
+    c = load_table(tmp_path / "w", "candidates")
+    assert len(c) == 3 and np.isfinite(c.fitness).all() and c.fitness.tolist() == c.return_before.tolist()
+
+
+def test_bench_train_sends_a_sac_config_to_bench_learn():
+    from coevo.errors import InputError
+    from coevo.rl.bench import run_train_bench
+
+    with pytest.raises(InputError, match="bench learn"):
+        run_train_bench(load("sac"))
+
+
+def test_a_replay_buffer_not_of_the_newest_checkpoint_or_not_kept_is_not_restored(tmp_path):
+    base = [*TINY, *SAC, "design.space=fixed", "train.iterations=1", "train.checkpoint_every=1"]
+    train(load("sac", base), tmp_path / "run")
+    state = torch.load(tmp_path / "run" / "replay.pt", weights_only=True)
+    state["iteration"] = 7
+    torch.save(state, tmp_path / "run" / "replay.pt")
+    told = io.StringIO()
+    train(load("sac", [*base, "train.iterations=2"]), tmp_path / "run", resume=True, stream=told)
+    assert "replay.pt is of iteration 7, not the checkpoint's: it starts empty" in told.getvalue()
+    train(load("sac", [*base, "train.sac.keep_replay=false"]), tmp_path / "off")
+    assert not (tmp_path / "off" / "replay.pt").exists() and checkpoint.checkpoints(tmp_path / "off")
