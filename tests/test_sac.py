@@ -185,5 +185,9 @@ def test_a_replay_buffer_not_of_the_newest_checkpoint_or_not_kept_is_not_restore
     told = io.StringIO()
     train(load("sac", [*base, "train.iterations=2"]), tmp_path / "run", resume=True, stream=told)
     assert "replay.pt is of iteration 7, not the checkpoint's: it starts empty" in told.getvalue()
+    # The file holds the rows written, not the whole capacity (a partial buffer is copied out of its storage).
+    train(load("sac", [*base, "train.sac.buffer_size=4000"]), tmp_path / "partial")
+    partial = torch.load(tmp_path / "partial" / "replay.pt", weights_only=True)["buffer"]
+    assert partial["filled"] == 8 and partial["obs"].untyped_storage().nbytes() == partial["obs"].nbytes
     train(load("sac", [*base, "train.sac.keep_replay=false"]), tmp_path / "off")
     assert not (tmp_path / "off" / "replay.pt").exists() and checkpoint.checkpoints(tmp_path / "off")

@@ -85,8 +85,12 @@ class ReplayBuffer:
     def state_dict(self) -> dict[str, torch.Tensor | int]:
         """The rows written so far (0 … filled − 1: the ring fills in order before it wraps) and its place."""
         n = self.filled
-        return {"obs": self.obs[:n], "actions": self.actions[:n], "rewards": self.rewards[:n], "ends": self.ends[:n],
-                "next_obs": self.next_obs, "newest": self.newest, "filled": n}  # fmt: skip
+
+        def rows(t: torch.Tensor) -> torch.Tensor:  # torch.save writes a view's whole storage: copy a partial one
+            return t if n == self.rows else t[:n].clone()
+
+        return {"obs": rows(self.obs), "actions": rows(self.actions), "rewards": rows(self.rewards),
+                "ends": rows(self.ends), "next_obs": self.next_obs, "newest": self.newest, "filled": n}  # fmt: skip
 
     def load_state_dict(self, state: dict) -> None:
         """Inverse of :meth:`state_dict`, into a buffer of the same envs, observation and action sizes and capacity."""
