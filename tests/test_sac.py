@@ -191,3 +191,14 @@ def test_a_replay_buffer_not_of_the_newest_checkpoint_or_not_kept_is_not_restore
     assert partial["filled"] == 8 and partial["obs"].untyped_storage().nbytes() == partial["obs"].nbytes
     train(load("sac", [*base, "train.sac.keep_replay=false"]), tmp_path / "off")
     assert not (tmp_path / "off" / "replay.pt").exists() and checkpoint.checkpoints(tmp_path / "off")
+
+
+def test_a_critic_left_non_finite_stops_the_run_with_one_line_naming_it(sac_runner):
+    from coevo.rl.algorithm import LearnerDiverged
+
+    alg = sac_runner.alg
+    alg.check_finite()  # a fresh learner is finite
+    with torch.no_grad():
+        next(alg.q.q2.parameters())[0, 0] = float("nan")
+    with pytest.raises(LearnerDiverged, match=r"SAC's update left 1 weight tensors non-finite \(q\.q2\."):
+        alg.check_finite()

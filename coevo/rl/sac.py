@@ -40,7 +40,7 @@ from coevo.config import from_dict
 from coevo.errors import InputError
 from coevo.experiment import SACConfig
 from coevo.location import replace_atomically
-from coevo.rl.algorithm import DesignPPO
+from coevo.rl.algorithm import DesignPPO, LearnerDiverged
 from coevo.rl.exploration import SquashedGaussianDistribution
 
 #: The replay buffer's file in a run folder.
@@ -282,14 +282,14 @@ class DesignSAC(DesignPPO):
                 group["lr"] = rate
 
     def check_finite(self) -> None:
-        """DesignPPO's check, over the critics and α too."""
-        super().check_finite()
-        bad = [n for n, p in self.q.named_parameters() if not bool(torch.isfinite(p).all())]
-        if bad or not bool(torch.isfinite(self.log_alpha)):
-            raise InputError(
-                f"SAC's update left the critics or the entropy coefficient non-finite ({', '.join(bad[:3]) or 'α'}) "
-                f"after {self.env_steps:,} env steps; lower train.sac.learning_rate. The checkpoints made before are "
-                f"kept"
+        """Raise :class:`coevo.rl.algorithm.LearnerDiverged` when an update left the actor, a critic or α non-finite."""
+        named = [*(("actor." + n, p) for n, p in self.actor.named_parameters()),
+                 *(("q." + n, p) for n, p in self.q.named_parameters()), ("log_alpha", self.log_alpha)]  # fmt: skip
+        bad = [n for n, p in named if not bool(torch.isfinite(p).all())]
+        if bad:
+            raise LearnerDiverged(
+                f"SAC's update left {len(bad)} weight tensors non-finite ({', '.join(bad[:3])}) after "
+                f"{self.env_steps:,} env steps: lower train.sac.learning_rate. The checkpoints made before are kept"
             )
 
     def save(self) -> dict:

@@ -1,19 +1,24 @@
 """The SAC reference runs' learning curves beside coevo's PPO marks: ``docs/learning/sac.png``.
 
     python docs/learning/plot_sac.py
+    python docs/learning/plot_sac.py --coevo results/sac-coevo/fixed-s0 sac-coevo-fixed-s0   # keep a coevo run's rows
 
-Reads the progress rows kept in ``docs/learning/sac-*/progress.csv`` (written by ``sac_reference.py``). PPO's marks
-are the README's table "Learning on walk with synergies" (fixed body, seed 0), not rerun here.
+Reads the progress rows kept in ``docs/learning/sac-*/progress.csv`` (written by ``sac_reference.py``, or by
+``--coevo`` from a ``coevo train`` run's training table: R over the last 150 k env steps every 10 k, as the
+reference script's rows). PPO's marks are the README's table "Learning on walk with synergies" (fixed body, seed 0),
+not rerun here.
 """
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 HERE = Path(__file__).parent
@@ -21,6 +26,7 @@ RUNS = {
     "sac-fixed-s0": "SB3 SAC on coevo's env (MyoSuite 3's walk)",
     "sac-fixed-s1": "SB3 SAC on coevo's env, seed 1",
     "sac-myosuite28-s0": "SB3 SAC on MyoSuite 2.8's own myoLegWalk-v0",
+    "sac-coevo-fixed-s0": "coevo's own SAC (coevo train --config sac), coevo's env",
 }
 # R over the last 150 k env steps at 0.5 M ... 3 M, from the README (fixed body, seed 0).
 PPO = {  # label: (marks, marker, colour)
@@ -30,8 +36,35 @@ PPO = {  # label: (marks, marker, colour)
 MARKS = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
 
 
+def coevo_progress(run: Path, every: int = 10_000, width: int = 150_000) -> pd.DataFrame:
+    """A ``coevo train`` run's progress rows, as ``sac_reference.py`` writes them.
+
+    Per ``every`` env steps: the mean return and length of the episodes that finished in the ``width`` env steps
+    before (weighted by each iteration's episodes), their count, and the iterations' mean env steps/s.
+    """
+    rows = pd.read_parquet(run / "training").sort_values("iteration")
+    out = []
+    for mark in range(every, int(rows["env_steps"].max()) + 1, every):
+        window = rows[(rows["env_steps"] > mark - width) & (rows["env_steps"] <= mark) & (rows["episodes"] > 0)]
+        if window.empty:
+            continue
+        weights = window["episodes"]
+        out.append({"env_steps": mark, "R_150k": round(float(np.average(window["return_mean"], weights=weights)), 1),
+                    "length": round(float(np.average(window["length_mean"], weights=weights)), 1),
+                    "episodes": int(weights.sum()),
+                    "steps_per_s": round(float(window["env_steps_per_s"].mean()), 1)})  # fmt: skip
+    return pd.DataFrame(out)
+
+
 def main() -> None:
     """Draw every kept SAC run's R(150 k) against env steps, and PPO's marks as points."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--coevo", nargs=2, metavar=("RUN", "NAME"), help="keep a coevo train run's progress rows")
+    args = parser.parse_args()
+    if args.coevo:
+        folder = HERE / args.coevo[1]
+        folder.mkdir(exist_ok=True)
+        coevo_progress(Path(args.coevo[0])).to_csv(folder / "progress.csv", index=False)
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     for name, label in RUNS.items():
         path = HERE / name / "progress.csv"
@@ -44,7 +77,7 @@ def main() -> None:
     ax.axvline(3.0, color="tab:red", linewidth=0.8, linestyle=":")
     ax.set_xlabel("env steps (M)")
     ax.set_ylabel("training return, last 150 k env steps")
-    ax.set_title("walk, fixed body, seed 0: SAC (one seed each) against coevo's PPO")
+    ax.set_title("walk, fixed body: SAC (one run each) against coevo's PPO (seed 0)")
     ax.set_xlim(0, None)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
