@@ -121,9 +121,7 @@ class DesignPPO(PPO):
         Caught here, the run ends with one line naming it instead of torch's error at the next draw from the
         policy, and the newest checkpoint on disk is the last one made before.
         """
-        named = [*(("actor." + n, p) for n, p in self.actor.named_parameters()),
-                 *(("critic." + n, p) for n, p in self.critic.named_parameters())]  # fmt: skip
-        bad = [n for n, p in named if not bool(torch.isfinite(p).all())]
+        bad = non_finite({"actor": self.actor, "critic": self.critic})
         if bad:
             raise LearnerDiverged(
                 f"PPO's update left {len(bad)} weight tensors of the controller non-finite ({', '.join(bad[:3])}) "
@@ -166,6 +164,12 @@ class DesignPPO(PPO):
             self.designer.load_state_dict(state["design"])
         _set_rng_state(self.env, state["rng"])
         return it
+
+
+def non_finite(modules: dict[str, torch.nn.Module]) -> list[str]:
+    """The names (``<module>.<parameter>``) of the modules' parameters that hold a NaN or an infinity."""
+    return [f"{m}.{n}" for m, module in modules.items() for n, p in module.named_parameters()
+            if not bool(torch.isfinite(p).all())]  # fmt: skip
 
 
 def _rng_state(env: VecEnv | None) -> dict:

@@ -40,7 +40,7 @@ from coevo.config import from_dict
 from coevo.errors import InputError
 from coevo.experiment import SACConfig
 from coevo.location import replace_atomically
-from coevo.rl.algorithm import DesignPPO, LearnerDiverged
+from coevo.rl.algorithm import DesignPPO, LearnerDiverged, non_finite
 from coevo.rl.exploration import SquashedGaussianDistribution
 
 #: The replay buffer's file in a run folder.
@@ -283,9 +283,7 @@ class DesignSAC(DesignPPO):
 
     def check_finite(self) -> None:
         """Raise :class:`coevo.rl.algorithm.LearnerDiverged` when an update left the actor, a critic or α non-finite."""
-        named = [*(("actor." + n, p) for n, p in self.actor.named_parameters()),
-                 *(("q." + n, p) for n, p in self.q.named_parameters()), ("log_alpha", self.log_alpha)]  # fmt: skip
-        bad = [n for n, p in named if not bool(torch.isfinite(p).all())]
+        bad = non_finite({"actor": self.actor, "q": self.q}) + ([] if torch.isfinite(self.log_alpha) else ["log_alpha"])
         if bad:
             raise LearnerDiverged(
                 f"SAC's update left {len(bad)} weight tensors non-finite ({', '.join(bad[:3])}) after "
