@@ -210,7 +210,7 @@ class SquashedGaussianDistribution(HeteroscedasticGaussianDistribution):
     @classmethod
     def excitation(cls, a: torch.Tensor) -> torch.Tensor:
         """The excitations of actions in (−1, 1): MyoSuite's legacy muscle sigmoid."""
-        return torch.sigmoid(cls.GAIN * (a - cls.CENTRE))
+        return SigmoidGaussianDistribution.squash(a)
 
     @classmethod
     def squash(cls, u: torch.Tensor) -> torch.Tensor:
@@ -239,9 +239,9 @@ class SquashedGaussianDistribution(HeteroscedasticGaussianDistribution):
 
     def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
         """The log-density of excitations: the Gaussian's at their pre-activation, with both changes of variables."""
-        info = torch.finfo(outputs.dtype)
-        e = outputs.clamp(info.tiny, 1.0 - info.eps)
-        a = (self.CENTRE + (torch.log(e) - torch.log1p(-e)) / self.GAIN).clamp(-1.0 + info.eps, 1.0 - info.eps)
+        eps = torch.finfo(outputs.dtype).eps
+        e = SigmoidGaussianDistribution._resolved(outputs)
+        a = SigmoidGaussianDistribution.unsquash(e).clamp(-1.0 + eps, 1.0 - eps)
         u = torch.atanh(a)
         log_jacobian = math.log(self.GAIN) + torch.log(e) + torch.log1p(-e) + torch.log1p(-a.square())  # log de/du
         return self._distribution.log_prob(u).sum(dim=-1) - log_jacobian.sum(dim=-1)
