@@ -121,8 +121,7 @@ class Runner(OnPolicyRunner):
     def save(self, path: str, infos: dict | None = None) -> None:
         """rsl-rl's save into a dot-named temporary file, renamed over ``path`` when complete."""
         replace_atomically(path, lambda tmp: super(Runner, self).save(str(tmp), infos))
-        if hasattr(self.alg, "save_replay"):  # an off-policy learner's buffer, beside its newest checkpoint
-            self.alg.save_replay(Path(path).parent, self.current_learning_iteration)
+        self.alg.save_replay(Path(path).parent, self.current_learning_iteration)  # SAC's buffer, beside the newest
         if self.on_save is not None:
             self.on_save()
 
@@ -143,6 +142,4 @@ class Runner(OnPolicyRunner):
         """
         self.alg.load(data, None, True)
         self.current_learning_iteration = int(data["iter"]) + 1
-        if hasattr(self.alg, "restore_replay"):
-            return self.alg.restore_replay(Path(data["path"]).parent, int(data["iter"]))
-        return None
+        return self.alg.restore_replay(Path(data["path"]).parent, int(data["iter"]))
