@@ -255,8 +255,11 @@ class TrainConfig:
                 f"config key '{prefix}.network.distribution': SAC acts through the squashed distribution and only SAC "
                 f"does (train.algorithm {self.algorithm}, network.distribution {self.network.distribution})"
             )
-        if sac and self.symmetry.enabled:
-            raise ConfigError(f"config key '{prefix}.symmetry': rsl-rl's symmetry extension is PPO's, not SAC's")
+        if sac and self.symmetry.mirror_loss > 0:
+            raise ConfigError(
+                f"config key '{prefix}.symmetry.mirror_loss': the mirror loss is rsl-rl's, PPO's; SAC takes "
+                f"symmetry.augmentation (each batch followed by its mirror)"
+            )
 
     def total_iterations(self, num_envs: int) -> int:
         """Iterations the budget allows: ``iterations``, or ``env_steps`` worth of rollouts."""

@@ -118,6 +118,42 @@ def test_a_sac_step_learns_the_critics_and_moves_their_targets_by_tau(sac_runner
     assert last < first
 
 
+def test_sac_with_symmetry_augmentation_learns_from_each_batch_followed_by_its_mirror(small_basis_file):
+    cfg = load("sac", [*TINY, *SAC, f"design.basis={small_basis_file}", "train.symmetry.augmentation=true"])
+    env = make_env(cfg)
+    try:
+        alg = Runner(env, runner_config(cfg, run_meta(cfg, design_space(cfg))), None, lambda rec: None).alg
+        obs = env.get_observations()
+        assert alg.actor.obs_groups == ["policy", "design"]  # both groups are mirrored, each its own way
+        with torch.inference_mode():
+            for _ in range(8):
+                obs, rewards, dones, extras = env.step(alg.act(obs))
+                alg.process_env_step(obs, rewards, dones, extras)
+        torch.manual_seed(3)
+        plain = alg.replay.sample(alg.sac.batch_size)
+        torch.manual_seed(3)
+        doubled = alg.batch()
+        n, mirror = alg.sac.batch_size, env.mirror
+        split = obs["policy"].shape[-1]
+
+        def mirrored(raw):
+            return torch.cat([mirror.policy(raw[:, :split]), mirror.design(raw[:, split:])], dim=-1)
+
+        assert all(len(t) == 2 * n for t in doubled)
+        for got, want in zip(doubled, plain, strict=True):
+            torch.testing.assert_close(got[:n], want)
+        torch.testing.assert_close(doubled[0][n:], mirrored(plain[0]))
+        torch.testing.assert_close(doubled[1][n:], mirror.actions(plain[1]))
+        torch.testing.assert_close(doubled[2][n:], plain[2])
+        torch.testing.assert_close(doubled[3][n:], plain[3])
+        torch.testing.assert_close(doubled[4][n:], mirrored(plain[4]))
+        assert not torch.equal(doubled[0][n:], plain[0])  # the bodies' states are not their own mirrors
+        torch.testing.assert_close(alg._mirrored(doubled[0][n:]), plain[0])  # mirrored twice: the batch again
+        assert all(math.isfinite(v) for v in alg.gradient_step().values())
+    finally:
+        env.close()
+
+
 def test_sac_trains_checkpoints_resumes_and_evaluates(small_basis_file, tmp_path):
     run = tmp_path / "run"
     cfg = load("sac", [*TINY, *SAC, f"design.basis={small_basis_file}"])  # SDE: the design policy beside SAC
@@ -147,8 +183,8 @@ def test_a_sac_config_is_checked_before_any_work():
         load("sac", ["train.network.distribution=synergy"])
     with pytest.raises(ConfigError, match="squashed"):
         load("default", ["train.network.distribution=squashed"])
-    with pytest.raises(ConfigError, match="symmetry"):
-        load("sac", ["train.symmetry.augmentation=true"])
+    with pytest.raises(ConfigError, match="mirror_loss"):
+        load("sac", ["train.symmetry.mirror_loss=0.5"])
     with pytest.raises(ConfigError, match="batch_size"):
         load("sac", ["train.sac.batch_size=0"])
 

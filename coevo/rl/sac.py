@@ -20,6 +20,10 @@ subclass: the runner's loop, the logger, the training table, checkpoints, ``--re
 - The replay buffer is written beside each checkpoint (``replay.pt``, one file, replaced; ``train.sac.keep_replay``),
   so ``--resume`` goes on with it; without it (or when it is not the newest checkpoint's) a resumed run, like one
   started by ``train.init``, continues the networks, optimisers and α with an empty buffer.
+- ``train.symmetry.augmentation``: every sampled batch is followed by its left/right mirror (:mod:`coevo.sim.mirror`:
+  observations, actions a and next observations mirrored, rewards and ends as they were), so the critics and the
+  actor learn from twice the rows at twice the gradient step's work. For a symmetric body the mirrored transition
+  is one the env could have made; for an asymmetric one its mirrored ``design`` group names the mirrored body.
 - Terminal and time-out steps alike end the bootstrap: coevo's env resets a finished episode inside ``step`` and
   does not hand back its final observation (as the SB3 reference run on this env did).
 """
@@ -42,6 +46,7 @@ from coevo.experiment import SACConfig
 from coevo.location import replace_atomically
 from coevo.rl.algorithm import DesignPPO, LearnerDiverged, non_finite
 from coevo.rl.exploration import SquashedGaussianDistribution
+from coevo.sim.mirror import Mirror
 
 #: The replay buffer's file in a run folder.
 REPLAY = "replay.pt"
@@ -144,11 +149,13 @@ class DesignSAC(DesignPPO):
         sac: dict | None = None,
         q_hidden: list[int] | None = None,
         activation: str = "relu",
+        mirror: bool = False,
         **kwargs: object,
     ) -> None:
         """``sac``: a :class:`coevo.experiment.SACConfig` dict; ``q_hidden``, ``activation``: the critics' MLPs.
 
-        The rest (``design``, ``meta``, ``learn_threads``, ``reward_scale``, ``device``) is DesignPPO's.
+        ``mirror``: append each batch's mirror to it (``train.symmetry.augmentation``). The rest (``design``,
+        ``meta``, ``learn_threads``, ``reward_scale``, ``device``) is DesignPPO's.
         """
         self.sac = from_dict(SACConfig, sac or {}, "train.sac")
         super().__init__(actor, critic, storage, learning_rate=self.sac.learning_rate, gamma=self.sac.gamma, **kwargs)
@@ -166,6 +173,9 @@ class DesignSAC(DesignPPO):
         self.optimizer = torch.optim.Adam(self.actor.parameters(), lr=rate)
         self.q_optimizer = torch.optim.Adam(self.q.parameters(), lr=rate)
         self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=rate)
+        self.mirror = mirror
+        self._mirror: Mirror | None = None
+        self._group_sizes: list[int] = []
         self.replay: ReplayBuffer | None = None
         self._obs: torch.Tensor | None = None
         self._actions: torch.Tensor | None = None
@@ -175,6 +185,9 @@ class DesignSAC(DesignPPO):
         """DesignPPO's design policy, and a replay buffer for the env's batch."""
         super().attach(env, obs)
         self.replay = ReplayBuffer(self.sac.buffer_size, env.num_envs, self.obs_dim, self.action_dim)
+        if self.mirror:
+            self._mirror = env.mirror
+            self._group_sizes = [int(obs[group].shape[-1]) for group in self.actor.obs_groups]
 
     def _raw(self, obs: TensorDict) -> torch.Tensor:
         return torch.cat([obs[group] for group in self.actor.obs_groups], dim=-1)
@@ -219,9 +232,29 @@ class DesignSAC(DesignPPO):
             torch.set_num_threads(threads)
         return losses
 
+    def batch(self) -> tuple[torch.Tensor, ...]:
+        """A sampled batch of raw transitions, followed by its mirror when ``mirror`` is on (see the module)."""
+        obs, actions, rewards, ends, next_obs = self.replay.sample(self.sac.batch_size)
+        if self._mirror is None:
+            return obs, actions, rewards, ends, next_obs
+        return (
+            torch.cat([obs, self._mirrored(obs)]),
+            torch.cat([actions, self._mirror.actions(actions)]),
+            rewards.repeat(2),
+            ends.repeat(2),
+            torch.cat([next_obs, self._mirrored(next_obs)]),
+        )
+
+    def _mirrored(self, raw: torch.Tensor) -> torch.Tensor:
+        """The mirror of raw observation rows (the actor's groups, concatenated in their order)."""
+        groups = self.actor.obs_groups
+        parts = dict(zip(groups, raw.split(self._group_sizes, dim=-1), strict=True))
+        mirrored = self._mirror.observations(TensorDict(parts, batch_size=raw.shape[:1]))
+        return torch.cat([mirrored[group] for group in groups], dim=-1)
+
     def gradient_step(self) -> dict[str, float]:
         """One SAC step on a sampled batch, in SB3's order: α, the critics, the actor, the target critics."""
-        obs, actions, rewards, ends, next_obs = self.replay.sample(self.sac.batch_size)
+        obs, actions, rewards, ends, next_obs = self.batch()
         norm = self.actor.obs_normalizer
         obs, next_obs = norm(obs), norm(next_obs)
         dist: SquashedGaussianDistribution = self.actor.distribution

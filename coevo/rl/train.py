@@ -229,16 +229,20 @@ def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]
     """rsl-rl's runner dict for a config (a fresh dict each call: the runner mutates it)."""
     t, net, ppo = cfg.train, cfg.train.network, cfg.train.ppo
     groups = obs_groups(cfg)
-    design = {"space": to_dict(cfg.design), "policy": to_dict(t.design_policy)}
+    # What DesignPPO and DesignSAC both take beyond their algorithm's own keys.
+    common = {
+        "design": {"space": to_dict(cfg.design), "policy": to_dict(t.design_policy)},
+        "meta": meta,
+        "learn_threads": t.learn_threads,
+    }
     if t.algorithm == "sac":
         algorithm = {
             "class_name": "coevo.rl.sac:DesignSAC",
             "sac": to_dict(t.sac),
             "q_hidden": list(net.critic_hidden),
             "activation": net.activation,
-            "design": design,
-            "meta": meta,
-            "learn_threads": t.learn_threads,
+            "mirror": t.symmetry.augmentation,
+            **common,
         }
     else:
         algorithm = {
@@ -257,9 +261,7 @@ def runner_config(cfg: ExperimentConfig, meta: dict[str, Any]) -> dict[str, Any]
             "schedule": "adaptive" if ppo.schedule == "adaptive" else "fixed",
             "desired_kl": ppo.desired_kl,
             "reward_scale": ppo.reward_scale,
-            "design": design,
-            "meta": meta,
-            "learn_threads": t.learn_threads,
+            **common,
             "symmetry_cfg": symmetry_cfg(t.symmetry),
         }
     return {
