@@ -296,7 +296,12 @@ class SweepConfig:
     generations: int = option(40, "CMA-ES generations (ignored when env_steps is set)", ge=1)
     env_steps: int | None = option(None, "budget in env steps over all candidates; sets generations", ge=1)
     population: int = option(8, "candidates per generation", ge=2)
-    sigma0: float = option(0.3, "initial CMA-ES step size in latent units (as train.design_policy.init_std)", gt=0)
+    sigma0: float | None = option(
+        None,
+        "initial CMA-ES step size in latent units (null: the step that changes each evolved multiplier by 0.106 RMS, "
+        "as 0.3 does in the spectral default; 0.106 in the direct space)",
+        gt=0,
+    )
     seed: int = option(0, "CMA-ES seed; evaluation seeds are derived per generation", ge=0)
     start: str | None = option(
         None,

@@ -115,3 +115,21 @@ def test_make_space_from_config(small_basis_file, muscle_names):
     assert make_space(DesignConfig(space="direct", params=("nu",)), muscle_names).dim == 80
     with pytest.raises(ConfigError, match="design.k"):
         make_space(DesignConfig(basis=str(small_basis_file), k=41), muscle_names)
+
+
+def test_the_default_first_cma_step_moves_every_space_s_body_by_the_same_rms(small_basis, muscle_names):
+    from coevo.search.driver import BODY_STEP, initial_step
+
+    found = {k: s for k, s in spaces(small_basis, muscle_names).items() if s.dim}
+    assert found["direct"].step_rms == 1.0 and found["spectral"].step_rms == pytest.approx(np.sqrt(1 / 8))
+    # The spectral default keeps the 0.3 latent units the sweep always had; the 240-D space steps 0.106.
+    assert initial_step(found["spectral"], None) == pytest.approx(0.3)
+    assert initial_step(found["direct"], None) == pytest.approx(0.3 * np.sqrt(1 / 8))
+    assert initial_step(found["direct"], 0.3) == 0.3  # a sigma0 given is latent units, as before
+    rng = np.random.default_rng(0)
+    for name, space in found.items():
+        # Drawn as CMA-ES's first generation draws (z ~ N(0, σ0² I)), each evolved multiplier moves BODY_STEP RMS.
+        step = initial_step(space, None)
+        z = rng.normal(0.0, step, size=(4000, space.dim))
+        moved = space.groups.expand(space.group_values(z))[..., space.columns] - 1.0
+        assert np.sqrt(np.mean(moved**2)) == pytest.approx(BODY_STEP, rel=0.03), name

@@ -126,7 +126,7 @@ sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fin
   generations: 40      # unless env_steps is set (~30 min on 2 cores with the pretraining below, estimated)
   env_steps: null      # budget over all candidates (fine-tuning and evaluation)
   population: 8
-  sigma0: 0.3          # latent units, the same scale as train.design_policy.init_std
+  sigma0: null         # latent units (null: each evolved multiplier moves 0.106 RMS; 0.3 in the spectral default)
   seed: 0
   start: null          # initial mean: design JSON with z, or a train run/checkpoint (null: the controller's design)
   controller: null     # shared controller: a coevo train checkpoint or run folder (null: the shipped one if it fits)

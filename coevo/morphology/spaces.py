@@ -104,6 +104,19 @@ class DesignSpace:
         """The muscles designs are made for."""
         return self.groups.muscle_names
 
+    @property
+    def step_rms(self) -> float:
+        """The RMS change of an evolved per-muscle multiplier per unit latent step, z ~ N(0, I) (0 for a 0-D space).
+
+        Tied muscles move together, so a group counts once per member: ``sqrt(Σ_g |g| Σ_c B[g, c]² / (muscles ×
+        params))`` over the basis rows ``B``. The spectral default (k = 5, three parameters, 40 tied pairs) moves each
+        multiplier by √(1/8) ≈ 0.354 per latent unit, the direct space by 1.
+        """
+        if not self.dim:
+            return 0.0
+        sizes = np.tile([len(m) for m in self.groups.members], len(self.params))
+        return float(np.sqrt((sizes[:, None] * self.basis**2).sum() / (self.groups.n_muscles * len(self.params))))
+
     def _check_z(self, z: np.ndarray) -> np.ndarray:
         z = np.asarray(z, dtype=float)
         if z.ndim == 0 or z.shape[-1] != self.dim:
