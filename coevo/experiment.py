@@ -199,7 +199,12 @@ class DesignPolicyConfig:
         "tanh", "how a Gaussian sample reaches the latent box: tanh-squashed onto it, or clipped at its walls"
     )
     hidden: tuple[int, ...] = option((64, 64), "hidden layer sizes of the mean MLP", ge=1)
-    init_std: float = option(0.3, "initial std of every latent coordinate (of u, before the tanh)", gt=0)
+    init_std: float | None = option(
+        None,
+        "initial std of every latent coordinate, in latent units at the start design (null: the step that changes "
+        "each evolved multiplier by 0.106 RMS, as sweep.sigma0's null; 0.3 in the spectral default)",
+        gt=0,
+    )
     min_std: float = option(0.02, "floor of the std (keeps exploring)", gt=0)
     learning_rate: float = option(3e-4, "Adam learning rate", gt=0)
     epochs: int = option(4, "gradient steps per iteration over the episode buffer", ge=1)

@@ -117,19 +117,32 @@ def test_make_space_from_config(small_basis_file, muscle_names):
         make_space(DesignConfig(basis=str(small_basis_file), k=41), muscle_names)
 
 
-def test_the_default_first_cma_step_moves_every_space_s_body_by_the_same_rms(small_basis, muscle_names):
-    from coevo.search.driver import BODY_STEP, initial_step
+def test_the_default_first_step_of_the_sweep_and_the_design_policy_moves_every_space_s_body_by_the_same_rms(
+    small_basis, muscle_names
+):
+    import torch
+
+    from coevo.experiment import DesignPolicyConfig
+    from coevo.morphology.spaces import BODY_STEP
+    from coevo.rl.design import DesignPolicy
 
     found = {k: s for k, s in spaces(small_basis, muscle_names).items() if s.dim}
     assert found["direct"].step_rms == 1.0 and found["spectral"].step_rms == pytest.approx(np.sqrt(1 / 8))
-    # The spectral default keeps the 0.3 latent units the sweep always had; the 240-D space steps 0.106.
-    assert initial_step(found["spectral"], None) == pytest.approx(0.3)
-    assert initial_step(found["direct"], None) == pytest.approx(0.3 * np.sqrt(1 / 8))
-    assert initial_step(found["direct"], 0.3) == 0.3  # a sigma0 given is latent units, as before
+    # The spectral default keeps the 0.3 latent units the sweep and the design policy always had; 240-D steps 0.106.
+    assert found["spectral"].latent_step() == pytest.approx(0.3)
+    assert found["direct"].latent_step() == pytest.approx(0.3 * np.sqrt(1 / 8))
+    assert found["direct"].latent_step(0.3) == 0.3  # a sigma0 or init_std given is latent units, as before
+    assert spaces(small_basis, muscle_names)["fixed"].latent_step() == 0.0
     rng = np.random.default_rng(0)
+    torch.manual_seed(0)
     for name, space in found.items():
         # Drawn as CMA-ES's first generation draws (z ~ N(0, σ0² I)), each evolved multiplier moves BODY_STEP RMS.
-        step = initial_step(space, None)
-        z = rng.normal(0.0, step, size=(4000, space.dim))
+        z = rng.normal(0.0, space.latent_step(), size=(4000, space.dim))
         moved = space.groups.expand(space.group_values(z))[..., space.columns] - 1.0
         assert np.sqrt(np.mean(moved**2)) == pytest.approx(BODY_STEP, rel=0.03), name
+        # The design policy's first draws (tanh onto the box; init_std null) move the body by the same RMS.
+        for distribution in ("tanh", "clipped"):
+            policy = DesignPolicy(3, space, DesignPolicyConfig(distribution=distribution))
+            _, z, _ = policy.sample(torch.zeros(4000, 3))
+            moved = space.groups.expand(space.group_values(z.double().numpy()))[..., space.columns] - 1.0
+            assert np.sqrt(np.mean(moved**2)) == pytest.approx(BODY_STEP, rel=0.05), (name, distribution)

@@ -104,7 +104,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
   design_policy:       # pi_theta(z | s0), one decision per episode
     distribution: tanh   # tanh | clipped: how a Gaussian sample reaches the latent box (README: Training)
     hidden: [64, 64]
-    init_std: 0.3      # latent units; see README for why
+    init_std: null     # latent units; null: each evolved multiplier moves 0.106 RMS (0.3 here; README)
     min_std: 0.02
     learning_rate: 0.0003
     epochs: 4

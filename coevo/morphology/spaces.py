@@ -18,6 +18,7 @@ parameter box itself.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +34,11 @@ from coevo.morphology.symmetry import SymmetryGroups
 from coevo.morphology.triad import BOUNDS, PARAMS, Clipped, DesignError, clip_triads, param_index
 
 SpaceKind = Literal["fixed", "direct", "spectral"]
+
+#: The first step over bodies when none is given (``sweep.sigma0``, ``train.design_policy.init_std``): each evolved
+#: multiplier changes by this RMS, in whichever space. It is what 0.3 latent units do in the spectral default (k = 5,
+#: three parameters, tied pairs: √(1/8) per unit), the step the sweep and the design policy always had there.
+BODY_STEP = 0.3 * math.sqrt(1 / 8)
 
 
 @dataclass(frozen=True)
@@ -116,6 +122,17 @@ class DesignSpace:
             return 0.0
         sizes = np.tile([len(m) for m in self.groups.members], len(self.params))
         return float(np.sqrt((sizes[:, None] * self.basis**2).sum() / (self.groups.n_muscles * len(self.params))))
+
+    def latent_step(self, given: float | None = None) -> float:
+        """A first step in this space's latent units: ``given`` as it is, or :data:`BODY_STEP` made latent.
+
+        ``sweep.sigma0`` (CMA-ES's σ0) and ``train.design_policy.init_std`` (the design policy's first std) both
+        come through here, so a null of either moves every evolved multiplier by the same RMS in any space. The 0-D
+        space has no step (0).
+        """
+        if given is not None:
+            return float(given)
+        return BODY_STEP / self.step_rms if self.dim else 0.0
 
     def _check_z(self, z: np.ndarray) -> np.ndarray:
         z = np.asarray(z, dtype=float)

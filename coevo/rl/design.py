@@ -49,9 +49,9 @@ class DesignPolicy(nn.Module):
     Initially centred on z = 0 (the unmodified body); see the module docstring for the two mappings.
     """
 
-    def __init__(self, obs_dim: int, lower: np.ndarray, upper: np.ndarray, cfg: DesignPolicyConfig) -> None:
+    def __init__(self, obs_dim: int, space: DesignSpace, cfg: DesignPolicyConfig) -> None:
         super().__init__()
-        dim = len(lower)
+        dim, lower, upper = space.dim, space.lower, space.upper
         self.squashed = cfg.distribution == "tanh"
         # s0 is normalised with the statistics of the first batch of resets, then frozen: a normaliser that kept
         # moving would shift the policy under the stored log-probabilities.
@@ -63,11 +63,12 @@ class DesignPolicy(nn.Module):
         u0 = self.to_action(torch.zeros(dim)) if self.squashed else torch.zeros(dim)
         with torch.no_grad():
             self.mlp[-1].bias.copy_(u0)
-        # init_std and min_std are in latent units at the start design: tanh's slope there, h·(1 − tanh²(u0)),
-        # converts them to u, so both distributions start exploring the same bodies.
+        # init_std (null: the space's BODY_STEP, the same body-level step in any space) and min_std are in latent
+        # units at the start design: tanh's slope there, h·(1 − tanh²(u0)), converts them to u, so both
+        # distributions start exploring the same bodies.
         # (Derived, not stored: checkpoints keep the state dict they had.)
         log_slope = torch.log(self.half * (1 - torch.tanh(u0) ** 2)) if self.squashed else torch.zeros(dim)
-        self.log_std = nn.Parameter(math.log(cfg.init_std) - log_slope)
+        self.log_std = nn.Parameter(math.log(space.latent_step(cfg.init_std)) - log_slope)
         self.min_log_std = math.log(cfg.min_std) - log_slope
 
     @property
@@ -147,7 +148,7 @@ class DesignLearner:
     def __init__(self, space: DesignSpace, obs_dim: int, num_envs: int, cfg: DesignPolicyConfig) -> None:
         self.space = space
         self.cfg = cfg
-        self.policy = DesignPolicy(obs_dim, space.lower, space.upper, cfg)
+        self.policy = DesignPolicy(obs_dim, space, cfg)
         self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=cfg.learning_rate)
         self.iteration = 0
         self.baseline: float | None = None

@@ -160,7 +160,7 @@ def load_controller(path: str | Path) -> Controller:
     policy = None
     if space.dim and data["coevo"].get("design") is not None:  # a sweep's shared controller has none
         s0_dim = int(meta["policy_dim"]) + int(meta.get("terrain_dim", 0))  # s0: policy (+ terrain) group
-        policy = DesignPolicy(s0_dim, space.lower, space.upper, cfg.train.design_policy)
+        policy = DesignPolicy(s0_dim, space, cfg.train.design_policy)
         policy.load_state_dict(data["coevo"]["design"]["policy"])
         policy.eval()
     return Controller(actor, cfg, space, policy, data["path"], int(data["iter"]))

@@ -243,16 +243,6 @@ def load_state(run_dir: Location) -> _State:
                   json.loads(blob["best"]), previous, bool(blob.get("changed", False)))  # fmt: skip
 
 
-#: ``sweep.sigma0: null``: CMA-ES's first step changes every evolved multiplier by this RMS, in whichever space. It is
-#: what 0.3 latent units do in the spectral default (k = 5, three parameters, tied pairs: √(1/8) per unit).
-BODY_STEP = 0.3 * math.sqrt(1 / 8)
-
-
-def initial_step(space: DesignSpace, sigma0: float | None) -> float:
-    """CMA-ES's σ0 in ``space``'s latent units: ``sweep.sigma0`` as given, or :data:`BODY_STEP` made latent."""
-    return float(sigma0) if sigma0 is not None else BODY_STEP / space.step_rms
-
-
 def _cma(space: DesignSpace, z0: np.ndarray, cfg: ExperimentConfig) -> Any:
     if space.dim == 0:
         return None  # the fixed body: every candidate is the unmodified body (the baseline's budget, no search)
@@ -260,7 +250,7 @@ def _cma(space: DesignSpace, z0: np.ndarray, cfg: ExperimentConfig) -> Any:
 
     opts = {"bounds": [space.lower.tolist(), space.upper.tolist()], "popsize": cfg.sweep.population,
             "seed": cfg.sweep.seed + 1, "verb_log": 0, "verb_disp": 0, "verbose": -9}  # fmt: skip
-    return cma.CMAEvolutionStrategy(z0.tolist(), initial_step(space, cfg.sweep.sigma0), opts)
+    return cma.CMAEvolutionStrategy(z0.tolist(), space.latent_step(cfg.sweep.sigma0), opts)
 
 
 def _update(rule: str, weights: Weights, results: list[tuple[float, Weights]]) -> Weights:
@@ -324,7 +314,7 @@ def sweep(
     if state is None:
         state = _State(0, _cma(space, _start_z(cfg, space, controller_from), cfg), weights, 0, 0.0, None)
         if stream and space.dim:
-            step = initial_step(space, cfg.sweep.sigma0)
+            step = space.latent_step(cfg.sweep.sigma0)
             stream.write(f"sweep: CMA-ES over the {space.dim}-D {space.name} latent, σ0 {step:.3g} (each evolved "
                          f"multiplier moves {step * space.step_rms:.3g} RMS)\n")  # fmt: skip
     sw = cfg.sweep
