@@ -8,8 +8,6 @@ episode-level PPO step, and both are saved in the same checkpoint. The design po
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import torch
 from rsl_rl.algorithms import PPO
@@ -166,13 +164,6 @@ class DesignPPO(PPO):
             self.designer.load_state_dict(state["design"])
         _set_rng_state(self.env, state["rng"])
         return it
-
-    def save_replay(self, folder: Path, iteration: int) -> None:
-        """Nothing: an on-policy learner keeps no experience beside its checkpoints (SAC writes its buffer)."""
-
-    def restore_replay(self, folder: Path, iteration: int) -> str | None:
-        """Nothing to refill (None); SAC refills its buffer from beside the checkpoint and says how that went."""
-        return None
 
 
 def non_finite(modules: dict[str, torch.nn.Module]) -> list[str]:

@@ -121,7 +121,10 @@ class Runner(OnPolicyRunner):
     def save(self, path: str, infos: dict | None = None) -> None:
         """rsl-rl's save into a dot-named temporary file, renamed over ``path`` when complete."""
         replace_atomically(path, lambda tmp: super(Runner, self).save(str(tmp), infos))
-        self.alg.save_replay(Path(path).parent, self.current_learning_iteration)  # SAC's buffer, beside the newest
+        # An off-policy learner's buffer, beside its newest checkpoint. Asked, not assumed: the runner also hosts
+        # rsl-rl's own PPO (coevo bench train's naive baseline), which keeps no buffer.
+        if hasattr(self.alg, "save_replay"):
+            self.alg.save_replay(Path(path).parent, self.current_learning_iteration)
         if self.on_save is not None:
             self.on_save()
 
@@ -142,4 +145,6 @@ class Runner(OnPolicyRunner):
         """
         self.alg.load(data, None, True)
         self.current_learning_iteration = int(data["iter"]) + 1
-        return self.alg.restore_replay(Path(data["path"]).parent, int(data["iter"]))
+        if hasattr(self.alg, "restore_replay"):
+            return self.alg.restore_replay(Path(data["path"]).parent, int(data["iter"]))
+        return None
