@@ -103,7 +103,14 @@ def test_a_sac_step_learns_the_critics_and_moves_their_targets_by_tau(sac_runner
     before = [p.detach().clone() for p in alg.q.parameters()]
     target_before = [p.detach().clone() for p in alg.q_target.parameters()]
     log_alpha = float(alg.log_alpha.detach())
+    computed = []  # one entry per gradient computed for a critic weight
+    hooks = [p.register_hook(lambda g, i=i: computed.append(i)) for i, p in enumerate(alg.q.parameters())]
     losses = alg.gradient_step()
+    for hook in hooks:
+        hook.remove()
+    # The critics' weights take their own loss's gradient once; the actor's loss reaches a_pi through them, not them.
+    assert sorted(computed) == list(range(len(before)))
+    assert all(p.requires_grad for p in alg.q.parameters())
     assert all(math.isfinite(v) for v in losses.values())
     tau = alg.sac.tau
     for t_old, new, t_new in zip(target_before, alg.q.parameters(), alg.q_target.parameters(), strict=True):

@@ -275,11 +275,17 @@ class DesignSAC(DesignPPO):
         q_loss.backward()
         self.q_optimizer.step()
 
-        q_pi = torch.min(*self.q(obs, a_pi))
-        actor_loss = (alpha * log_pi - q_pi).mean()
-        self.optimizer.zero_grad()
-        actor_loss.backward()  # the critics' gradients from this loss are cleared at their next step
-        self.optimizer.step()
+        # The actor's loss differentiates through the critics to a_pi only: with their weights frozen, the backward
+        # skips the weight gradients SB3 computes there and discards (~10 % of a step; the same result, bit for bit).
+        self.q.requires_grad_(False)
+        try:
+            q_pi = torch.min(*self.q(obs, a_pi))
+            actor_loss = (alpha * log_pi - q_pi).mean()
+            self.optimizer.zero_grad()
+            actor_loss.backward()
+            self.optimizer.step()
+        finally:
+            self.q.requires_grad_(True)
 
         with torch.no_grad():
             torch._foreach_lerp_(list(self.q_target.parameters()), list(self.q.parameters()), self.sac.tau)
