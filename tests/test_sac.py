@@ -16,7 +16,7 @@ from coevo.rl import checkpoint
 from coevo.rl.evaluate import evaluate, load_controller
 from coevo.rl.exploration import SquashedGaussianDistribution, expected_excitation
 from coevo.rl.runner import Runner
-from coevo.rl.sac import ReplayBuffer
+from coevo.rl.sac import ReplayBuffer, TwinQ
 from coevo.rl.train import design_space, run_meta, runner_config, train
 
 # Small networks and a buffer that fills in the first iteration (4 envs x 8 steps), so every iteration learns.
@@ -79,6 +79,19 @@ def test_the_replay_buffer_pairs_each_transition_with_the_observation_after_it()
     torch.testing.assert_close(obs[:, 0] // 10, step)  # the env's own row
     torch.testing.assert_close(next_obs[:, 0], obs[:, 0] + 10.0)  # the same env, one step on
     assert (ends == 0).all()
+
+
+def test_the_twin_critics_value_the_observation_and_action_side_by_side_and_differentiate_by_the_action():
+    torch.manual_seed(0)
+    q = TwinQ(obs_dim=7, action_dim=3, hidden=[16, 16], activation="relu")
+    obs, actions = torch.randn(5, 7), torch.randn(5, 3, requires_grad=True)
+    q1, q2 = q(obs, actions)
+    joined = torch.cat([obs, actions], dim=-1)
+    torch.testing.assert_close(q1, q.q1(joined).squeeze(-1))  # the first layer's two parts are its columns, in order
+    torch.testing.assert_close(q2, q.q2(joined).squeeze(-1))
+    (grad,) = torch.autograd.grad(q1.sum(), actions)
+    (want,) = torch.autograd.grad(q.q1(torch.cat([obs, actions], dim=-1)).sum(), actions)
+    torch.testing.assert_close(grad, want)
 
 
 @pytest.fixture

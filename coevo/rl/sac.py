@@ -134,8 +134,21 @@ class TwinQ(nn.Module):
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Both critics' values, one per row."""
-        x = torch.cat([obs, actions], dim=-1)
-        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
+        return _q_value(self.q1, obs, actions), _q_value(self.q2, obs, actions)
+
+
+def _q_value(mlp: MLP, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """``mlp`` of [obs, actions], its first layer applied to the two parts apart.
+
+    The actor's loss differentiates a critic's value by the action only; kept apart, the backward does not form the
+    gradient by the 643 observation inputs (~10 % of a gradient step). Same weights as one product of the
+    concatenation, equal to float rounding.
+    """
+    first, split = mlp[0], obs.shape[-1]
+    x = F.linear(obs, first.weight[:, :split]) + F.linear(actions, first.weight[:, split:], first.bias)
+    for layer in list(mlp)[1:]:
+        x = layer(x)
+    return x.squeeze(-1)
 
 
 class DesignSAC(DesignPPO):
