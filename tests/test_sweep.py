@@ -125,7 +125,9 @@ def test_a_sweep_and_a_final_make_a_missing_basis_and_a_final_takes_either_body(
     sweep(tiny(basis, "sweep.generations=1", "sweep.population=4", "sweep.pretrain_iterations=1"), run,
           stream=sys.stderr)  # fmt: skip
     assert basis.read_bytes() == shipped and (run / "basis.npz").read_bytes() == shipped
-    assert "copying the shipped controllers' basis" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "copying the shipped controllers' basis" in err
+    assert "CMA-ES over the 15-D spectral latent, σ0 0.3 (each evolved multiplier moves 0.106 RMS)" in err
     other, finals = tmp_path / "other" / "basis.npz", tmp_path / "finals"  # coevo final's config names another
     args = ["final", "--out", str(finals), "--controller", str(run / "controller"), "--iterations", "1",
             "--episodes", "1", *[f"--set={s}" for s in [*TINY, f"design.basis={other}"]]]  # fmt: skip

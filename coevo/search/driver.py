@@ -314,7 +314,7 @@ def sweep(
     if state is None:
         state = _State(0, _cma(space, _start_z(cfg, space, controller_from), cfg), weights, 0, 0.0, None)
         if stream and space.dim:
-            step = space.latent_step(cfg.sweep.sigma0)
+            step = state.es.sigma0  # the step CMA-ES was given
             stream.write(f"sweep: CMA-ES over the {space.dim}-D {space.name} latent, σ0 {step:.3g} (each evolved "
                          f"multiplier moves {step * space.step_rms:.3g} RMS)\n")  # fmt: skip
     sw = cfg.sweep
