@@ -90,7 +90,7 @@ def test_the_twin_critics_value_the_observation_and_action_side_by_side_and_diff
     torch.testing.assert_close(q1, q.q1(joined).squeeze(-1))  # the first layer's two parts are its columns, in order
     torch.testing.assert_close(q2, q.q2(joined).squeeze(-1))
     (grad,) = torch.autograd.grad(q1.sum(), actions)
-    (want,) = torch.autograd.grad(q.q1(torch.cat([obs, actions], dim=-1)).sum(), actions)
+    (want,) = torch.autograd.grad(q.q1(joined).sum(), actions)
     torch.testing.assert_close(grad, want)
 
 
