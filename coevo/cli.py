@@ -19,7 +19,15 @@ import numpy as np
 from coevo import __version__
 from coevo.config import ConfigError, to_dict, write_config
 from coevo.errors import InputError
-from coevo.experiment import DEFAULT_BODY, DETERMINISTIC_POLICIES, POLICIES, SWEEP_BODIES, ExperimentConfig, load
+from coevo.experiment import (
+    DEFAULT_BODY,
+    DETERMINISTIC_POLICIES,
+    POLICIES,
+    SWEEP_BODIES,
+    ExperimentConfig,
+    config_label,
+    load,
+)
 
 
 def _config(args: argparse.Namespace) -> ExperimentConfig:
@@ -246,7 +254,7 @@ def cmd_bench(args: argparse.Namespace) -> None:
         from coevo.rl.learn_bench import Entrant, run_learn_bench
 
         names = args.config or ["default", "legacy"]
-        entrants = [Entrant(Path(n).stem, load(n, args.set or ())) for n in names]
+        entrants = [Entrant(config_label(n), load(n, args.set or ())) for n in names]
         figures, text = run_learn_bench(entrants, args.env_steps, args.out)
     elif args.what == "train":
         from coevo.rl.bench import run_train_bench
@@ -522,7 +530,7 @@ def _common(p: argparse.ArgumentParser, config: bool = True, many_configs: bool 
         p.add_argument(
             "--config",
             action="append" if many_configs else "store",
-            help="YAML config file, or a shipped config's name (default: default)",
+            help="YAML config file or a shipped config's name (default: default); A+B lays B over A (fixed+sac)",
         )
         p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (repeatable)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object on stdout")

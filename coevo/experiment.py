@@ -492,15 +492,34 @@ def resolve_config(name_or_path: str | Path | None) -> Path:
     raise ConfigError(f"config file not found: {name_or_path} (shipped configs: {', '.join(shipped)})")
 
 
+def resolve_layers(name_or_path: str | Path | None) -> list[Path]:
+    """The config files a ``--config`` names, bottom first: one, or ``A+B`` for B laid over A (``fixed+sac``).
+
+    A file whose own name holds a ``+`` is that file; otherwise each part is a file or a shipped config's name.
+    """
+    if name_or_path is None or Path(name_or_path).is_file() or "+" not in str(name_or_path):
+        return [resolve_config(name_or_path)]
+    parts = str(name_or_path).split("+")
+    if not all(parts):
+        raise ConfigError(f"config {name_or_path!r}: an empty part (layers are written A+B, e.g. fixed+sac)")
+    return [resolve_config(part) for part in parts]
+
+
+def config_label(name_or_path: str | Path | None) -> str:
+    """A short name for what ``--config`` named: each layer's file stem, joined by ``+`` (``fixed+sac-mirror``)."""
+    return "+".join(path.stem for path in resolve_layers(name_or_path))
+
+
 def load(
     path: str | Path | None = None, overrides: Iterable[str] = (), values: Mapping[str, Any] | None = None
 ) -> ExperimentConfig:
     """Load a config file or shipped config name (default: ``default``) with ``key=value`` overrides, validated.
 
-    Keys the file leaves out keep their defaults, so a config only needs what it changes. ``values``: overrides
-    already parsed (``{"train.seed": 1}``), applied last.
+    Keys the file leaves out keep their defaults, so a config only needs what it changes; ``A+B`` lays B's changes
+    over A's (see :func:`resolve_layers`). ``values``: overrides already parsed (``{"train.seed": 1}``), applied
+    last.
     """
-    return load_config(ExperimentConfig, resolve_config(path), overrides, values=values)
+    return load_config(ExperimentConfig, resolve_layers(path), overrides, values=values)
 
 
 def changes(name_or_path: str | Path) -> dict[str, Any]:

@@ -2,7 +2,7 @@ import pytest
 import yaml
 
 from coevo.config import ConfigError, flatten, to_dict
-from coevo.experiment import ExperimentConfig, default_config_path, load, make_env
+from coevo.experiment import ExperimentConfig, config_label, default_config_path, load, make_env
 
 
 def test_default_file_matches_code_defaults_and_states_every_key():
@@ -44,6 +44,26 @@ def test_yaml_file_errors(tmp_path):
         load(f)
     with pytest.raises(ConfigError, match="not found"):
         load(tmp_path / "missing.yaml")
+
+
+def test_a_config_of_layers_lays_each_over_the_ones_before(tmp_path, monkeypatch):
+    # fixed states the design space, sac the learner: together both, and the later layer wins a key both state.
+    both = load("fixed+sac")
+    assert (both.design.space, both.train.algorithm, both.sim.num_envs) == ("fixed", "sac", 16)
+    assert load("fixed+direct").design.space == "direct" and load("direct+fixed").design.space == "fixed"
+    mirror = tmp_path / "mirror.yaml"
+    mirror.write_text("train:\n  symmetry:\n    augmentation: true\n")
+    layered = load(f"sac+{mirror}", ["train.seed=3"])
+    assert layered.train.symmetry.augmentation and layered.train.algorithm == "sac" and layered.train.seed == 3
+    assert config_label(f"fixed+sac+{mirror}") == "fixed+sac+mirror"
+    # A file whose own name holds a + is that file, not layers.
+    odd = tmp_path / "a+b.yaml"
+    odd.write_text("design:\n  space: direct\n")
+    assert load(odd).design.space == "direct" and config_label(odd) == "a+b"
+    with pytest.raises(ConfigError, match="config 'fixed\\+': an empty part"):
+        load("fixed+")
+    with pytest.raises(ConfigError, match="config file not found: nope"):
+        load("fixed+nope")
 
 
 def test_env_from_config():

@@ -1,13 +1,5 @@
-# coevo/configs/sac.yaml with SAC's symmetry augmentation: every sampled batch followed by its left/right mirror.
-# coevo bench learn --config sac --config docs/learning/sac-mirror.yaml (README: coevo's own SAC, Speed)
-sim:
-  num_envs: 16
+# SAC's symmetry augmentation, laid over coevo/configs/sac.yaml: every sampled batch followed by its left/right
+# mirror. coevo bench learn --config sac --config sac+docs/learning/sac-mirror.yaml (README: coevo's own SAC, Speed)
 train:
-  algorithm: sac
-  steps_per_env: 64
-  network:
-    distribution: squashed
-    activation: relu
-    init_noise_std: 1.0
   symmetry:
     augmentation: true
