@@ -65,6 +65,15 @@ def test_a_study_file_becomes_runs_named_from_their_cells(tiny_study):
     assert fixed.budget == ITERATIONS * 4 * 8 and fixed.cpus == 1
 
 
+def test_a_study_lays_configs_it_names_as_layers(tiny_study):
+    # base and design take A+B as --config does; a part may be a file beside the study or a shipped name.
+    tree = yaml.safe_load(tiny_study.read_text())
+    tree.update(base="sac+tiny.yaml", grid={"design": ["fixed+direct"]})
+    tiny_study.write_text(yaml.safe_dump(tree))
+    (run,) = load_study(tiny_study).runs
+    assert (run.cfg.train.algorithm, run.cfg.sim.num_envs, run.cfg.design.space) == ("sac", 4, "direct")
+
+
 def test_the_shipped_studies_are_valid():
     paper = load_study("paper")
     assert len(paper.runs) == 60 and len({r.run_id for r in paper.runs}) == 60

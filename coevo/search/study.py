@@ -36,7 +36,7 @@ import yaml
 
 from coevo.config import ConfigError, from_dict, to_dict
 from coevo.errors import InputError
-from coevo.experiment import DEFAULT_BODY, SWEEP_BODIES, ExperimentConfig, changes, load, method_name, resolve_config
+from coevo.experiment import DEFAULT_BODY, SWEEP_BODIES, ExperimentConfig, changes, load, method_name, resolve_layers
 from coevo.location import Location, is_uri
 from coevo.results.store import load as load_table
 from coevo.results.store import write_part
@@ -211,14 +211,18 @@ def _check_keys(tree: dict[str, Any], allowed: set[str], where: str) -> None:
         raise ConfigError(f"{where}: unknown key '{unknown[0]}'; allowed: {', '.join(sorted(allowed))}")
 
 
-def _resolve_design(value: Any, folder: Path, where: str) -> str:
+def _resolve_ref(value: Any, folder: Path, what: str, where: str) -> str:
+    """A config a study names (``base``, a cell's ``design``): a file beside the study, a shipped name, or ``A+B``."""
     if not isinstance(value, str):
-        raise ConfigError(f"{where}: design must name a shipped config or a file, got {value!r}")
-    local = folder / value
+        raise ConfigError(f"{where}: {what} must name a shipped config or a file, got {value!r}")
+    if (folder / value).is_file():
+        return str(folder / value)
+    ref = "+".join(str(folder / part) if (folder / part).is_file() else part for part in value.split("+"))
     try:
-        return str(local) if local.is_file() else str(resolve_config(value))
+        resolve_layers(ref)
     except ConfigError:
-        raise ConfigError(f"{where}: design {value!r} is not a shipped config or a file") from None
+        raise ConfigError(f"{where}: {what} {value!r} is not a shipped config or a file") from None
+    return ref
 
 
 def load_study(name_or_path: str | Path) -> Study:
@@ -247,10 +251,7 @@ def load_study(name_or_path: str | Path) -> Study:
     where = f"study {name}"
     folder = path.parent
     base = tree.get("base", "default")
-    try:
-        base_file = folder / base if (folder / str(base)).is_file() else resolve_config(base)
-    except ConfigError:
-        raise ConfigError(f"{where}: base {base!r} is not a shipped config or a file") from None
+    base_file = _resolve_ref(base, folder, "base", where)
     common = _mapping(tree.get("set"), f"{where}: set")
     attempts = tree.get("attempts", 2)
     if not isinstance(attempts, int) or isinstance(attempts, bool) or attempts < 1:
@@ -319,12 +320,12 @@ def load_study(name_or_path: str | Path) -> Study:
         values = dict(common)
         values.update(extra)
         if "design" in cell:
-            values.update(changes(_resolve_design(cell["design"], folder, cwhere)))
+            values.update(changes(_resolve_ref(cell["design"], folder, "design", cwhere)))
         values.update({k: v for k, v in cell.items() if k != "design"})
         if budget is not None:
             values[f"{kind}.env_steps"] = budget
         try:
-            cfg = load(str(base_file), values=values)
+            cfg = load(base_file, values=values)
         except ConfigError as err:
             raise ConfigError(f"{cwhere}: {err}") from None
         runs.append(StudyRun(run_id, group, cell, kind, cfg))
