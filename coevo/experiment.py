@@ -528,23 +528,38 @@ def changes(name_or_path: str | Path) -> dict[str, Any]:
     return {k: v for k, v in ours.items() if default.get(k) != v}
 
 
+#: What a key meant in a config stored before the key existed, whatever its default is now: a stored section
+#: without it reads as this, so an old run keeps its meaning when a default moves.
+BEFORE_IT_EXISTED: dict[str, Any] = {
+    "train.network.distribution": "gaussian",  # before the learning levers: always the Gaussian
+    "train.design_policy.distribution": "clipped",  # before it was chosen: the clipped Gaussian
+    "train.algorithm": "ppo",  # before coevo's SAC: always rsl-rl's PPO
+}
+
+
+def _fill(tree: dict[str, Any], dotted: str, value: Any) -> dict[str, Any]:
+    """``tree`` with ``dotted`` set to ``value`` where its section is stored and the key is not (a copy)."""
+    head, _, rest = dotted.partition(".")
+    if not rest:
+        return tree if head in tree else {**tree, head: value}
+    child = tree.get(head)
+    return {**tree, head: _fill(child, rest, value)} if isinstance(child, dict) else tree
+
+
 def upgrade_stored(tree: dict[str, Any]) -> dict[str, Any]:
     """A config as an earlier coevo stored it (a checkpoint's, a run's ``config.yaml``), in today's keys and types.
 
     Only meanings that moved are carried over, so an old run still loads: ``train.learn_threads: null`` meant
-    "as many as ``sim.threads``" before it became an integer, a network stored without ``distribution`` was the
-    Gaussian and a design policy without one the clipped Gaussian (whatever the defaults are now).
+    "as many as ``sim.threads``" before it became an integer, and a key the config was stored without reads as
+    :data:`BEFORE_IT_EXISTED` says (a network without ``distribution`` was the Gaussian, a run without
+    ``train.algorithm`` PPO).
     """
     train, sim = tree.get("train") or {}, tree.get("sim") or {}
     if "learn_threads" in train and train["learn_threads"] is None:
-        train = {**train, "learn_threads": sim.get("threads", SimConfig().threads)}
-    network = train.get("network")
-    if isinstance(network, dict) and "distribution" not in network:
-        train = {**train, "network": {**network, "distribution": "gaussian"}}  # before the levers: always Gaussian
-    policy = train.get("design_policy")
-    if isinstance(policy, dict) and "distribution" not in policy:
-        train = {**train, "design_policy": {**policy, "distribution": "clipped"}}  # before it was chosen: clipped
-    return {**tree, "train": train} if train else tree
+        tree = {**tree, "train": {**train, "learn_threads": sim.get("threads", SimConfig().threads)}}
+    for dotted, value in BEFORE_IT_EXISTED.items():
+        tree = _fill(tree, dotted, value)
+    return tree
 
 
 def stored_config(tree: dict[str, Any]) -> ExperimentConfig:

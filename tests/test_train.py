@@ -271,6 +271,23 @@ def test_a_checkpoint_made_before_the_choice_keeps_its_clipped_design_policy(sde
     assert stored_config(old).train.design_policy.distribution == "clipped"
 
 
+def test_a_config_stored_before_a_key_existed_reads_as_it_meant_then():
+    from coevo.experiment import upgrade_stored
+
+    # A run stored before coevo's SAC, the levers and the design policy's choice: PPO, Gaussian, clipped, whatever
+    # the defaults become; what the config states is kept, and a section it lacks is not made up.
+    old = {"terrain": "walk", "train": {"seed": 3, "network": {"activation": "elu"}, "design_policy": {}}}
+    up = upgrade_stored(old)
+    assert up["train"]["algorithm"] == "ppo" and up["train"]["seed"] == 3
+    assert up["train"]["network"] == {"activation": "elu", "distribution": "gaussian"}
+    assert up["train"]["design_policy"] == {"distribution": "clipped"}
+    assert "algorithm" not in old["train"]  # the stored tree itself is left as it was
+    stated = {"train": {"algorithm": "sac", "network": {"distribution": "squashed"}}}
+    assert upgrade_stored(stated)["train"]["algorithm"] == "sac"
+    assert upgrade_stored(stated)["train"]["network"]["distribution"] == "squashed"
+    assert "train" not in upgrade_stored({"terrain": "walk"})
+
+
 def test_diverged_episodes_never_reach_the_design_update(small_basis_file, muscle_names):
     from coevo.morphology.spaces import make_space
 
