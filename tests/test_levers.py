@@ -760,13 +760,25 @@ def test_coevo_basis_rebuilds_the_shipped_basis_and_a_missing_one_is_the_shipped
 
 def test_bench_learn_reads_finished_runs_and_refuses_another_configs_folder(tmp_path, capsys):
     from coevo.config import ConfigError
-    from coevo.rl.learn_bench import Entrant, run_learn_bench
+    from coevo.rl.learn_bench import Entrant, at_wall, run_learn_bench
 
     a = load("fixed", TINY)
     budget = 2 * 4 * 8  # two iterations
     figures, text = run_learn_bench([Entrant("a", a)], budget, tmp_path, stream=None)
     rows = pd.read_parquet(tmp_path / "a" / "training")
     assert figures["entrants"][0]["env_steps"] == budget and "best at" in text
+    # Alone, the quickest entrant is itself: at its own wall time it had made its whole budget.
+    (entrant,) = figures["entrants"]
+    assert figures["equal_wall_s"] == entrant["wall_s"] == rows["wall_s"].max()
+    assert entrant["at_equal_wall"]["env_steps"] == budget
+    assert entrant["at_equal_wall"]["return"] == entrant["marks"][-1]["return"]
+    # At an earlier wall time: the env steps made by then, the window ending there (every episode times out at 10
+    # steps, so the second iteration ends some and the first may not); before the first iteration, nothing.
+    first, last = rows.sort_values("iteration").iloc[[0, -1]].itertuples()
+    early = at_wall(rows, float(first.wall_s), 4 * budget)  # a window of 5 % of 4x the budget: one iteration
+    assert early["env_steps"] == first.env_steps == budget // 2
+    assert last.episodes > 0 and at_wall(rows, float(last.wall_s), 4 * budget)["return"] == last.return_mean
+    assert at_wall(rows, 0.5 * float(first.wall_s), budget)["env_steps"] == 0
     again, _ = run_learn_bench([Entrant("a", a)], budget, tmp_path, stream=None)  # read, not trained again
     assert pd.read_parquet(tmp_path / "a" / "training").equals(rows)
     assert json.dumps(again["entrants"][0]["marks"]) == json.dumps(figures["entrants"][0]["marks"])  # NaN-safe

@@ -3,9 +3,11 @@
 Each config trains with :func:`coevo.rl.train.train` into a folder of its own (kept, so a run can be looked at or
 continued with ``coevo train --resume``). For each, the bench reads the training table and reports, at marks of
 the budget (default 10 %, 25 %, 50 %, 100 %), the mean training return and episode length over the iterations
-around the mark (a window of 5 % of the budget, so one noisy iteration does not decide a row), and its env steps per
-second and wall time. Runs that already finished in the output folder are read, not trained again, so a bench
-interrupted by the machine can be started again with the same arguments. Learning is noisy: name the seeds.
+around the mark (a window of 5 % of the budget, so one noisy iteration does not decide a row), its env steps per
+second and wall time, and the return it had reached at the quickest entrant's wall time (a lever that costs speed
+is measured per minute as well as per env step). Runs that already finished in the output folder are read, not
+trained again, so a bench interrupted by the machine can be started again with the same arguments. Learning is
+noisy: name the seeds.
 """
 
 from __future__ import annotations
@@ -69,6 +71,20 @@ def marks_of(rows: pd.DataFrame, budget: int, marks: tuple[float, ...] = MARKS) 
     return out
 
 
+def at_wall(rows: pd.DataFrame, wall_s: float, budget: int) -> dict[str, float]:
+    """Return and length as :func:`marks_of` gives them at the env steps a run had made by ``wall_s`` seconds.
+
+    Entrants that cost different time per env step compare here at equal wall-clock time, as well as at equal env
+    steps: a lever that doubles the update must earn its return per minute too.
+    """
+    reached = rows["env_steps"][rows["wall_s"] <= wall_s]
+    if not len(reached):
+        return {"wall_s": float(wall_s), "env_steps": 0, "return": float("nan"), "length": float("nan")}
+    steps = int(reached.max())
+    mark = marks_of(rows, budget, (min(steps, budget) / budget,))[0]  # the quickest: its R at the budget's mark
+    return {"wall_s": float(wall_s), "env_steps": steps, "return": mark["return"], "length": mark["length"]}
+
+
 def run_learn_bench(
     entrants: list[Entrant], env_steps: int, out: str | Path, stream: TextIO | None = sys.stderr
 ) -> tuple[dict[str, Any], str]:
@@ -81,7 +97,7 @@ def run_learn_bench(
     if len(set(labels)) != len(labels):
         raise ConfigError(f"coevo bench learn: each config once, got {', '.join(labels)}")
     out = Path(out)
-    results = []
+    results, tables = [], []
     for e in entrants:
         cfg = _with_budget(e.cfg, env_steps)
         folder = out / e.label
@@ -94,6 +110,7 @@ def run_learn_bench(
                 stream.write(f"[bench learn] {e.label}: {'resuming' if resume else 'training'} in {folder}\n")
             train(cfg, folder, resume=resume, stream=stream)
         rows = load_table(folder, "training")
+        tables.append(rows)
         steps = int(rows["env_steps"].max())
         wall = float(rows["wall_s"].max())
         results.append(
@@ -110,19 +127,24 @@ def run_learn_bench(
                 "train": to_dict(cfg)["train"],
             }
         )
-    figures = {"env_steps": env_steps, "entrants": results}
-    return figures, _table(results, env_steps)
+    equal_wall = min(r["wall_s"] for r in results)  # the quickest entrant's whole run
+    for r, rows in zip(results, tables, strict=True):
+        r["at_equal_wall"] = at_wall(rows, equal_wall, env_steps)
+    figures = {"env_steps": env_steps, "equal_wall_s": equal_wall, "entrants": results}
+    return figures, _table(results, env_steps, equal_wall)
 
 
-def _table(results: list[dict[str, Any]], budget: int) -> str:
+def _table(results: list[dict[str, Any]], budget: int, equal_wall: float) -> str:
     width = max(12, *(len(r["label"]) for r in results))
     head = f"{'config':<{width}}{'seed':>5}" + "".join(f"{'R@' + _steps(m * budget):>10}" for m in MARKS)
-    head += f"{'L@end':>8}{'steps/s':>9}{'wall':>8}"
+    head += f"{'L@end':>8}{'R@' + _minutes(equal_wall):>10}{'steps/s':>9}{'wall':>8}"
     lines = [f"coevo bench learn: {_steps(budget)} env steps each (R: mean training return, L: episode length, "
-             "each over the last 5 % of the budget before the mark)", head]  # fmt: skip
+             "each over the last 5 % of the budget before the mark; R@<minutes>: at the quickest entrant's wall "
+             "time)", head]  # fmt: skip
     for r in results:
         line = f"{r['label']:<{width}}{r['seed']:>5}" + "".join(f"{m['return']:>10.1f}" for m in r["marks"])
-        line += f"{r['marks'][-1]['length']:>8.1f}{r['env_steps_per_s']:>9.0f}{_minutes(r['wall_s']):>8}"
+        line += f"{r['marks'][-1]['length']:>8.1f}{r['at_equal_wall']['return']:>10.1f}"
+        line += f"{r['env_steps_per_s']:>9.0f}{_minutes(r['wall_s']):>8}"
         lines.append(line)
     best = max(results, key=lambda r: np.nan_to_num(r["marks"][-1]["return"], nan=-np.inf))
     lines.append(f"best at {_steps(budget)}: {best['label']}")
