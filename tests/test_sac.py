@@ -224,12 +224,17 @@ def test_a_sweep_scores_bodies_with_a_sac_controller_as_it_is_and_refuses_to_fin
     assert len(c) == 3 and np.isfinite(c.fitness).all() and c.fitness.tolist() == c.return_before.tolist()
 
 
-def test_bench_train_sends_a_sac_config_to_bench_learn():
-    from coevo.errors import InputError
+def test_bench_train_measures_sacs_loop_against_sac_over_myosuites_envs_in_a_loop(small_basis_file):
     from coevo.rl.bench import run_train_bench
 
-    with pytest.raises(InputError, match="bench learn"):
-        run_train_bench(load("sac"))
+    # SDE's design policy and the mirror in coevo's loop; SAC with the mirror on the fixed body over the gym loop.
+    cfg = load("sac", [*TINY, *SAC, f"design.basis={small_basis_file}", "train.symmetry.augmentation=true"])
+    figures, text = run_train_bench(cfg, iterations=1, rounds=1, naive_envs=2)
+    rows = figures["rows"]
+    assert figures["algorithm"] == "sac" and "stock runner + SAC, 2 MyoSuite envs" in text
+    for name in ("coevo train", "naive"):  # every measured iteration took SAC's gradient steps
+        assert rows[name]["learn_s"] > 0 and rows[name]["env_steps_per_s"] > 0, name
+    assert rows["VecEnv alone"]["learn_s"] == 0
 
 
 def test_a_replay_buffer_not_of_the_newest_checkpoint_or_not_kept_is_not_restored(tmp_path):

@@ -7,15 +7,17 @@ Three rows, measured in one run, interleaved over rounds, each keeping its best 
   included: design sampling, inference, learning, the training table, checkpoints;
 - **naive**: rsl-rl's stock ``OnPolicyRunner`` and PPO over N MyoSuite ``gym.make`` envs stepped one after another
   in a Python loop (what a user writes without coevo), with the same networks, the same samples per iteration and
-  the same torch threads.
+  the same torch threads. rsl-rl has no SAC: for a SAC config the learner is coevo's SAC on the fixed body (no
+  design policy), in the same stock runner over the same loop, so the row measures what the env costs.
 
 The time of each training row is split into stepping (inside ``env.step``), inference (the rest of the rollout)
-and learning (PPO's update, and the design policy's).
+and learning (the update, PPO's or SAC's gradient steps, and the design policy's).
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import os
 import platform
@@ -36,6 +38,7 @@ from coevo.results.store import load as load_table
 from coevo.rl.algorithm import EXTRA_KEYS
 from coevo.rl.runner import Iteration, Runner
 from coevo.rl.train import design_space, runner_config, train
+from coevo.sim.mirror import myoleg_mirror
 
 
 class GymLoopVecEnv(VecEnv):
@@ -49,6 +52,9 @@ class GymLoopVecEnv(VecEnv):
 
         self.envs = [gym.make(TERRAINS[terrain]) for _ in range(num_envs)]
         self.num_envs, self.num_actions = num_envs, self.envs[0].action_space.shape[0]
+        model = self.envs[0].unwrapped.model
+        self.muscle_names = [model.actuator(i).name for i in range(model.nu)]  # a fixed body's space needs them
+        self.mirror = myoleg_mirror()  # SAC's symmetry augmentation: the same observation layout as coevo's
         self.max_episode_length, self.device, self.cfg = 1000, "cpu", {"terrain": terrain}
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long)
         self.step_seconds = 0.0
@@ -115,9 +121,12 @@ def _naive(cfg: ExperimentConfig, iterations: int, num_envs: int, folder: Path) 
     per_iteration = cfg.sim.num_envs * cfg.train.steps_per_env
     cfg = _with(cfg, steps_per_env=max(1, per_iteration // num_envs), checkpoint_every=10**6)
     env = GymLoopVecEnv(cfg.terrain, num_envs, cfg.sim.seed)
-    rcfg = runner_config(cfg, {})
-    rcfg["algorithm"] = {k: v for k, v in rcfg["algorithm"].items() if k not in EXTRA_KEYS}
-    rcfg["algorithm"]["class_name"] = "rsl_rl.algorithms.PPO"  # stock PPO: no design policy
+    if cfg.train.algorithm == "sac":  # coevo's SAC (rsl-rl has none) on the fixed body: no design policy
+        rcfg = runner_config(dataclasses.replace(cfg, design=dataclasses.replace(cfg.design, space="fixed")), {})
+    else:
+        rcfg = runner_config(cfg, {})
+        rcfg["algorithm"] = {k: v for k, v in rcfg["algorithm"].items() if k not in EXTRA_KEYS}
+        rcfg["algorithm"]["class_name"] = "rsl_rl.algorithms.PPO"  # stock PPO: no design policy
     times: list[tuple[float, float, float, float]] = []
     state = {"last": 0.0, "step": 0.0}
 
@@ -164,8 +173,6 @@ def _threads_in_update(runner: Runner, threads: int) -> Any:
 
 
 def _with(cfg: ExperimentConfig, **train: Any) -> ExperimentConfig:
-    import dataclasses
-
     return dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, **train))
 
 
@@ -175,11 +182,6 @@ def run_train_bench(
     """Measure the three rows (see the module docstring); return (figures, printable table)."""
     if iterations < 1 or rounds < 1 or naive_envs < 1:
         raise InputError("--iterations, --rounds and --naive-envs must be >= 1")
-    if cfg.train.algorithm != "ppo":
-        raise InputError(
-            "coevo bench train measures PPO's training loop against rsl-rl's on a gym loop; a SAC config is measured "
-            "by coevo bench learn (e.g. --config sac --config default: return, env steps/s and wall time)"
-        )
     design_space(cfg)  # basis and space errors before any work
     best: dict[str, dict[str, float]] = {}
     with tempfile.TemporaryDirectory(prefix="coevo-bench-train-") as tmp:
@@ -202,11 +204,13 @@ def run_train_bench(
     labels = {
         "VecEnv alone": f"VecEnv alone, random actions ({cfg.sim.num_envs} envs, {cfg.sim.threads} threads)",
         "coevo train": f"coevo train ({cfg.sim.num_envs} envs, actor {net}, incl. learning)",
-        "naive": f"naive: stock runner, {naive_envs} MyoSuite envs in a loop",
+        "naive": f"naive: stock runner{' + SAC' if cfg.train.algorithm == 'sac' else ''}, {naive_envs} MyoSuite "
+        "envs in a loop",
     }
     figures = {
         "machine": machine,
         "terrain": cfg.terrain,
+        "algorithm": cfg.train.algorithm,
         "envs": cfg.sim.num_envs,
         "threads": cfg.sim.threads,
         "actor_hidden": list(cfg.train.network.actor_hidden),
