@@ -138,6 +138,18 @@ def test_a_sac_step_learns_the_critics_and_moves_their_targets_by_tau(sac_runner
     assert last < first
 
 
+def test_sacs_optimisers_stay_fused_adam_when_loaded_from_a_checkpoint_saved_without(sac_runner):
+    alg = sac_runner.alg
+    optimizers = (alg.optimizer, alg.q_optimizer, alg.alpha_optimizer)
+    assert all(group["fused"] for o in optimizers for group in o.param_groups)
+    saved = alg.save()
+    for state in (saved["optimizer_state_dict"], saved["sac"]["q_optimizer"], saved["sac"]["alpha_optimizer"]):
+        for group in state["param_groups"]:
+            group["fused"] = None  # as a checkpoint made before fused Adam stored it
+    alg.load(saved, None, True)
+    assert all(group["fused"] and not group["foreach"] for o in optimizers for group in o.param_groups)
+
+
 def test_sac_with_symmetry_augmentation_learns_from_each_batch_followed_by_its_mirror(small_basis_file):
     cfg = load("sac", [*TINY, *SAC, f"design.basis={small_basis_file}", "train.symmetry.augmentation=true"])
     env = make_env(cfg)
