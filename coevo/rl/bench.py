@@ -34,11 +34,12 @@ from tensordict import TensorDict
 
 from coevo.errors import InputError
 from coevo.experiment import ExperimentConfig, make_env
+from coevo.morphology.triad import MuscleParams
 from coevo.results.store import load as load_table
 from coevo.rl.algorithm import EXTRA_KEYS
 from coevo.rl.runner import Iteration, Runner
 from coevo.rl.train import design_space, runner_config, train
-from coevo.sim.mirror import myoleg_mirror
+from coevo.sim.mirror import Mirror, myoleg_mirror
 
 
 class GymLoopVecEnv(VecEnv):
@@ -52,9 +53,7 @@ class GymLoopVecEnv(VecEnv):
 
         self.envs = [gym.make(TERRAINS[terrain]) for _ in range(num_envs)]
         self.num_envs, self.num_actions = num_envs, self.envs[0].action_space.shape[0]
-        model = self.envs[0].unwrapped.model
-        self.muscle_names = [model.actuator(i).name for i in range(model.nu)]  # a fixed body's space needs them
-        self.mirror = myoleg_mirror()  # SAC's symmetry augmentation: the same observation layout as coevo's
+        self.muscle_names = MuscleParams(self.envs[0].unwrapped.model).muscle_names  # a fixed body's space needs them
         self.max_episode_length, self.device, self.cfg = 1000, "cpu", {"terrain": terrain}
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long)
         self.step_seconds = 0.0
@@ -64,6 +63,11 @@ class GymLoopVecEnv(VecEnv):
     def _group(self, obs: np.ndarray) -> TensorDict:
         policy = torch.as_tensor(obs, dtype=torch.float32)
         return TensorDict({"policy": policy, "design": self._design}, batch_size=[self.num_envs])
+
+    @property
+    def mirror(self) -> Mirror:
+        """The MyoLeg mirror, for SAC's symmetry augmentation (the same observation layout as coevo's env)."""
+        return myoleg_mirror()
 
     def get_observations(self) -> TensorDict:
         """The current observations."""
