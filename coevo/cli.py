@@ -108,11 +108,12 @@ def _parse_z(text: str | None, dim: int) -> np.ndarray:
 def cmd_design(args: argparse.Namespace) -> None:
     """Decode a latent z in the configured design space and print the per-group triads."""
     from coevo.morphology.spaces import make_space
+    from coevo.morphology.triad import muscle_names
     from coevo.sim.myoleg import load_model
 
     cfg = _config(args)  # validates the config, terrain included
     model = load_model()
-    names = [model.actuator(i).name for i in range(model.nu)]
+    names = muscle_names(model)
     space = make_space(cfg.design, names)
     z = _parse_z(args.z, space.dim)
     decoded = space.decode(z)
@@ -142,12 +143,13 @@ def cmd_rollout(args: argparse.Namespace) -> None:
 
     from coevo.experiment import make_env
     from coevo.morphology.spaces import make_space
+    from coevo.morphology.triad import muscle_names
     from coevo.sim.myoleg import load_model
     from coevo.sim.rollout import fixed_policy, run_episodes, summarize
 
     cfg = _config(args)
     model = load_model()
-    space = make_space(cfg.design, [model.actuator(i).name for i in range(model.nu)])
+    space = make_space(cfg.design, muscle_names(model))
     if args.design and args.z:
         raise ConfigError("give --design FILE or --z, not both")
     if args.design:
@@ -199,11 +201,12 @@ def cmd_rollout(args: argparse.Namespace) -> None:
 
 def cmd_passive(args: argparse.Namespace) -> None:
     """Plot MuJoCo's passive force-length curves for κ ∈ {0.5, 1, 2} on a few MyoLeg muscles."""
+    from coevo.morphology.triad import muscle_names
     from coevo.results.figures import passive_curves, passive_plot
     from coevo.sim.myoleg import load_model
 
     model = load_model()
-    names = {model.actuator(i).name for i in range(model.nu)}
+    names = set(muscle_names(model))
     unknown = [m for m in args.muscles if m not in names]
     if unknown:
         raise ConfigError(f"--muscles: unknown muscle(s) {', '.join(unknown)}")

@@ -306,6 +306,7 @@ def study_section(root: Location, out: Path, missing: list[str]) -> StudySection
 def _comparison(root: Location, runs: pd.DataFrame, section: StudySection, out: Path) -> None:
     """The comparison of design searches (a study with a ``final:`` step) into ``section``."""
     from coevo.analysis import comparison
+    from coevo.morphology.triad import muscle_names
     from coevo.sim.myoleg import load_model
 
     bodies = load(root, "finals")
@@ -339,7 +340,7 @@ def _comparison(root: Location, runs: pd.DataFrame, section: StudySection, out: 
             "50, 75 and 90 % of the highest level reached on that terrain, the steps-to-threshold table's levels."
         )
     model = load_model()
-    names = [model.actuator(i).name for i in range(model.nu)]
+    names = list(muscle_names(model))
     section.figures["study final radars"] = figures.radar_grid(comparison.mean_bodies(bodies, names),
                                                                out / "study-final-radars.png")  # fmt: skip
     section.captions["study final radars"] = (

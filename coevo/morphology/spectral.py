@@ -21,6 +21,7 @@ import numpy as np
 from coevo.config import option
 from coevo.errors import InputError
 from coevo.morphology.symmetry import SymmetryGroups
+from coevo.morphology.triad import muscle_names
 
 FORMAT_VERSION = 1
 
@@ -227,7 +228,7 @@ def fit_basis(
 
 def compute_basis(model: mujoco.MjModel, cfg: BasisConfig, model_name: str, progress: bool = True) -> SpectralBasis:
     """The whole offline phase: sample under random excitation, group, standardise, PCA."""
-    names = [model.actuator(i).name for i in range(model.nu)]
+    names = list(muscle_names(model))
     SymmetryGroups.from_names(names, cfg.symmetric)  # fail on unpaired muscles before sampling
     lengths, resets = sample_lengths(model, cfg, progress)
     settings = {**asdict(cfg), "model": model_name, "resets": resets, "timestep": float(model.opt.timestep)}

@@ -21,6 +21,7 @@ from scipy.spatial.distance import squareform
 from coevo.errors import InputError
 from coevo.morphology.spectral import BasisConfig, sample_lengths
 from coevo.morphology.symmetry import SIDES, SymmetryGroups
+from coevo.morphology.triad import muscle_names
 
 #: Muscle-length samples the grouping is computed from (it is the same from 2,000 on, for two seeds; ~4 s).
 SAMPLES = 4000
@@ -34,7 +35,7 @@ def muscle_synergies(model: mujoco.MjModel, n_groups: int, seed: int = 0, sample
     ``g + n_groups / 2``). Groups are numbered by their first muscle, so the result does not depend on the
     clustering's labels.
     """
-    names = [model.actuator(i).name for i in range(model.nu)]
+    names = list(muscle_names(model))
     pairs = SymmetryGroups.from_names(names, symmetric=True)
     per_side = pairs.n_groups
     if n_groups % 2 or not 2 <= n_groups <= 2 * per_side:

@@ -141,6 +141,11 @@ def normalized_length(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     return prm[:, RANGE_LO] + (data.actuator_length - lr[:, 0]) / np.maximum(l0, mujoco.mjMINVAL)
 
 
+def muscle_names(model: mujoco.MjModel) -> tuple[str, ...]:
+    """The model's actuator names in actuator order: its muscles, as every design and observation orders them."""
+    return tuple(model.actuator(i).name for i in range(model.nu))
+
+
 class MuscleParams:
     """The unmodified muscle parameter rows of a model, and designs applied to them.
 
@@ -152,7 +157,7 @@ class MuscleParams:
         if not muscle.all():
             names = [model.actuator(i).name for i in np.flatnonzero(~muscle)]
             raise DesignError(f"every actuator must be a MuJoCo muscle; not muscles: {', '.join(names)}")
-        self.muscle_names: tuple[str, ...] = tuple(model.actuator(i).name for i in range(model.nu))
+        self.muscle_names = muscle_names(model)
         self.base_gain = model.actuator_gainprm.copy()
         self.base_bias = model.actuator_biasprm.copy()
 

@@ -41,6 +41,7 @@ from coevo.experiment import (
 )
 from coevo.location import Location, Staging, is_uri
 from coevo.morphology.spaces import DesignSpace, make_space
+from coevo.morphology.triad import muscle_names
 from coevo.results.store import REWARD_TERMS, TableWriter
 from coevo.rl import checkpoint
 from coevo.rl.exploration import distribution_cfg
@@ -183,7 +184,7 @@ def keep_basis(cfg: ExperimentConfig, run_dir: Location) -> None:
 def design_space(cfg: ExperimentConfig) -> DesignSpace:
     """The config's design space for MyoLeg (loads and checks the basis: errors come before any work)."""
     model = load_model()
-    return make_space(cfg.design, [model.actuator(i).name for i in range(model.nu)])
+    return make_space(cfg.design, muscle_names(model))
 
 
 def run_meta(cfg: ExperimentConfig, space: DesignSpace) -> dict[str, Any]:
