@@ -18,7 +18,8 @@ from test_train import TINY as TRAIN_TINY
 from coevo.cli import main
 from coevo.errors import InputError
 from coevo.experiment import load
-from coevo.morphology.synergy import muscle_synergies
+from coevo.morphology.synergy import SHIPPED as SYNERGIES
+from coevo.morphology.synergy import muscle_synergies, shipped_synergies, synergy_table, write_shipped_synergies
 from coevo.results import store
 from coevo.rl import checkpoint
 from coevo.rl.evaluate import evaluate, load_controller
@@ -241,6 +242,20 @@ def test_synergies_tie_muscles_whose_lengths_move_together_and_mirror_left_onto_
     assert sorted(muscle_synergies(load_model(), 80, samples=500)) == list(range(80))
     with pytest.raises(InputError, match="even number"):
         muscle_synergies(load_model(), 7, samples=500)
+
+
+def test_the_shipped_synergies_are_the_groupings_myolegs_lengths_give_and_only_serve_that_model(tmp_path):
+    model = load_model()
+    made = synergy_table(model)  # one sampling, every even group count
+    assert sorted(made) == list(range(2, 81, 2))
+    assert all(shipped_synergies(model, n) == groups for n, groups in made.items())
+    assert myoleg_synergies(40) == tuple(made[40])  # what every synergy actor gets
+    # Made otherwise (sampling settings, timestep, muscles): not this table's, so computed instead.
+    assert shipped_synergies(model, 40, seed=1) is None and shipped_synergies(model, 40, samples=500) is None
+    model.opt.timestep *= 2
+    assert shipped_synergies(model, 40) is None
+    # The writer gives the shipped file, byte for byte, from this machine's sampling.
+    assert write_shipped_synergies(load_model(), tmp_path / "table.json").read_bytes() == SYNERGIES.read_bytes()
 
 
 def test_synergy_actions_are_constant_within_groups_and_have_the_group_gaussians_density(muscle_names):

@@ -28,7 +28,7 @@ from torch import nn
 from torch.distributions import Normal
 
 from coevo.experiment import NetworkConfig
-from coevo.morphology.synergy import muscle_synergies
+from coevo.morphology.synergy import muscle_synergies, shipped_synergies
 
 #: ``train.network.distribution`` → the class rsl-rl's actor builds.
 CLASSES = {
@@ -47,10 +47,14 @@ RESIDUAL_SYNERGY = "coevo.rl.exploration:ResidualSynergyDistribution"
 
 @functools.cache
 def myoleg_synergies(n_groups: int) -> tuple[int, ...]:
-    """The synergy group of each MyoLeg muscle (:func:`coevo.morphology.synergy.muscle_synergies`), once per process."""
+    """The synergy group of each MyoLeg muscle (:func:`coevo.morphology.synergy.muscle_synergies`).
+
+    The shipped table's grouping where it fits the model, else computed (once per process).
+    """
     from coevo.sim.myoleg import load_model  # noqa: PLC0415 - the sim layer pulls in the env only when needed
 
-    return tuple(muscle_synergies(load_model(), n_groups))
+    model = load_model()
+    return tuple(shipped_synergies(model, n_groups) or muscle_synergies(model, n_groups))
 
 
 def distribution_cfg(net: NetworkConfig) -> dict[str, Any]:
