@@ -59,8 +59,38 @@ def small_basis_file(small_basis, tmp_path_factory):
     return small_basis.save(tmp_path_factory.mktemp("basis") / "basis.npz")
 
 
+# One local Ray for the tests that sweep or study in this process (a module's `pytestmark = pytest.mark.shared_ray`):
+# starting Ray costs ~10 s and each sweep or study used to start its own, and a study's tasks then start on warm
+# workers instead of importing torch and MuJoCo again. A sweep or study that finds Ray connected leaves it running
+# (as inside a study's task), and kills its actors or cancels its tasks when it stops, so no test's work outlives it.
+# A test that needs Ray down in this process (a cluster of its own, workers with another environment) says `own_ray`.
+SHARED_RAY_CPUS = max(os.cpu_count() or 1, 2)  # what a tiny sweep's own local Ray had: max(cores, workers x cpus)
+
+
+@pytest.fixture(autouse=True)
+def _ray_as_the_test_needs(request: pytest.FixtureRequest):
+    if request.node.get_closest_marker("own_ray") is not None:
+        _stop_ray()
+    elif request.node.get_closest_marker("shared_ray") is not None:
+        import ray
+
+        from coevo.search import cluster
+
+        if not ray.is_initialized():
+            cluster.start(None, num_cpus=SHARED_RAY_CPUS)
+    yield
+
+
+def _stop_ray() -> None:
+    if "ray" in sys.modules:
+        import ray
+
+        ray.shutdown()
+
+
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     session.config.stash[_EXIT_STATUS] = int(exitstatus)
+    _stop_ray()
 
 
 @pytest.hookimpl(trylast=True)

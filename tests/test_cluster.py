@@ -21,6 +21,8 @@ from coevo.config import to_dict
 from coevo.experiment import load
 from coevo.results import load as load_table
 
+pytestmark = pytest.mark.own_ray  # clusters of its own and jobs that find their Ray from the environment
+
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 

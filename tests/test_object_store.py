@@ -18,6 +18,8 @@ from coevo.results import load as load_table
 from coevo.results.store import StoreError, write_part
 from coevo.search.driver import sweep
 
+pytestmark = pytest.mark.own_ray  # the sweeps' workers read the S3 endpoint from the environment
+
 BUCKET = "coevo-results"
 
 

@@ -19,6 +19,8 @@ from coevo.rl.runner import Runner
 from coevo.rl.sac import ReplayBuffer, TwinQ
 from coevo.rl.train import design_space, run_meta, runner_config, train
 
+pytestmark = pytest.mark.shared_ray  # one local Ray for the module's sweeps and studies (conftest)
+
 # Small networks and a buffer that fills in the first iteration (4 envs x 8 steps), so every iteration learns.
 SAC = ["train.sac.batch_size=16", "train.sac.learning_starts=16", "train.sac.buffer_size=64"]
 

@@ -22,6 +22,8 @@ from coevo.results import load as load_table
 from coevo.search import cluster
 from coevo.search.study import load_study, run_study
 
+pytestmark = pytest.mark.shared_ray  # one local Ray for the module's sweeps and studies (conftest)
+
 ITERATIONS = 12
 
 
@@ -163,6 +165,7 @@ def _executing(root_pid):
     return found
 
 
+@pytest.mark.own_ray  # a cluster of its own
 def test_two_nodes_a_killed_run_is_retried_and_every_iteration_is_once(tiny_study, tmp_path, monkeypatch):
     from ray.cluster_utils import Cluster
 
@@ -269,6 +272,7 @@ def test_a_changed_run_in_an_existing_root_is_refused(tiny_study, tmp_path):
         run_study(load_study(tiny_study), root)
 
 
+@pytest.mark.own_ray  # the bench measures on a Ray of its own
 def test_bench_study_json(small_basis_file, capsys):
     sets = [f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}"]]
     assert main(["bench", "study", "--run-iterations", "2", "--seconds", "0.3", "--json", *sets]) == 0
@@ -310,6 +314,7 @@ def test_ctrl_c_leaves_finished_runs_complete_and_the_rest_pending(tiny_study, t
     _every_iteration_once(root, runs.run_id[runs.status == "ok"])
 
 
+@pytest.mark.own_ray  # the runs it abandons stop with its Ray
 def test_a_ctrl_c_between_a_runs_outcome_and_its_row_still_records_the_run(tiny_study, tmp_path, monkeypatch):
     # The race the subprocess test above can meet: Ctrl-C lands while the first finished run's "ok" row is written.
     import coevo.search.study as study_module

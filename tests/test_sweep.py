@@ -21,6 +21,8 @@ from coevo.search import cluster
 from coevo.search.driver import sweep
 from coevo.search.final import finetune_seed
 
+pytestmark = pytest.mark.shared_ray  # one local Ray for the module's sweeps and studies (conftest)
+
 TINY = [
     "sim.num_envs=4",
     "sim.threads=1",
@@ -159,6 +161,7 @@ def test_fixed_body_sweep_is_the_baseline_without_search(tmp_path):
     assert load_table(run, "generations").sigma.tolist() == [0.0]
 
 
+@pytest.mark.own_ray  # a cluster of its own
 def test_two_node_cluster_runs_candidates_on_both_nodes(small_basis_file, tmp_path, monkeypatch):
     from ray.cluster_utils import Cluster
 
@@ -290,6 +293,7 @@ def test_ctrl_c_records_the_candidates_in_flight_and_resume_completes(small_basi
     assert got == [(g, i) for g in range(2) for i in range(3)]
 
 
+@pytest.mark.own_ray  # the bench measures on a Ray of its own
 def test_bench_sweep_json(small_basis_file, capsys):
     sets = [f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}"]]
     assert main(["bench", "sweep", "--generations", "2", "--seconds", "0.3", "--json", *sets]) == 0
@@ -327,6 +331,7 @@ def test_a_sweep_starts_from_a_train_runs_design_policy_mean(small_basis_file, t
     assert _start_z(load("fixed", [*TINY, f"sweep.start={run}"]), design_space(load("fixed")), run).shape == (0,)
 
 
+@pytest.mark.own_ray  # its Ray's workers get a broken environment
 def test_a_worker_that_cannot_start_stops_the_sweep_with_its_error(small_basis_file, tmp_path):
     # A node whose install is broken: here every worker process gets an environment in which MuJoCo cannot import.
     import ray

@@ -16,6 +16,8 @@ from coevo.sim.task import TaskConfig
 from coevo.sim.terrain import KINDS, even_split, heights, parse_terrain, terrain_spec
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
 
+pytestmark = pytest.mark.shared_ray  # one local Ray for the module's sweeps and studies (conftest)
+
 MIX = "walk:1+rough:1+hilly:1+stair:1"
 
 
