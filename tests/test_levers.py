@@ -246,16 +246,17 @@ def test_synergies_tie_muscles_whose_lengths_move_together_and_mirror_left_onto_
 
 def test_the_shipped_synergies_are_the_groupings_myolegs_lengths_give_and_only_serve_that_model(tmp_path):
     model = load_model()
-    made = synergy_table(model)  # one sampling, every even group count
-    assert sorted(made) == list(range(2, 81, 2))
-    assert all(shipped_synergies(model, n) == groups for n, groups in made.items())
-    assert myoleg_synergies(40) == tuple(made[40])  # what every synergy actor gets
+    # The writer, from one sampling on this machine, gives the shipped file byte for byte: every even group count.
+    made = json.loads(write_shipped_synergies(model, tmp_path / "table.json").read_text())
+    assert (tmp_path / "table.json").read_bytes() == SYNERGIES.read_bytes()
+    assert sorted(map(int, made["groups"])) == list(range(2, 81, 2))
+    assert all(shipped_synergies(model, int(n)) == groups for n, groups in made["groups"].items())
+    assert myoleg_synergies(40) == tuple(made["groups"]["40"])  # what every synergy actor gets
+    assert synergy_table(model, samples=500)[40] == muscle_synergies(model, 40, samples=500)  # one cut, as computed
     # Made otherwise (sampling settings, timestep, muscles): not this table's, so computed instead.
     assert shipped_synergies(model, 40, seed=1) is None and shipped_synergies(model, 40, samples=500) is None
     model.opt.timestep *= 2
     assert shipped_synergies(model, 40) is None
-    # The writer gives the shipped file, byte for byte, from this machine's sampling.
-    assert write_shipped_synergies(load_model(), tmp_path / "table.json").read_bytes() == SYNERGIES.read_bytes()
 
 
 def test_synergy_actions_are_constant_within_groups_and_have_the_group_gaussians_density(muscle_names):
