@@ -48,10 +48,7 @@ def _emit(args: argparse.Namespace, figures: dict[str, Any], text: str) -> None:
 
 def cmd_basis(args: argparse.Namespace) -> None:
     """Offline phase: sample, PCA, save the basis, its metadata and a scree plot."""
-    from coevo.results.figures import scree_plot
-    from coevo.rl.train import make_basis
-
-    cfg = _config(args)
+    cfg = _config(args)  # a bad config is refused before the imports below (torch, rsl-rl, matplotlib: seconds)
     # The basis lands where the design space will read it (design.basis), unless --out says otherwise.
     out = Path(args.out) if args.out else Path(cfg.design.basis).parent
     if cfg.design.space != "spectral" and args.if_missing:
@@ -63,6 +60,9 @@ def cmd_basis(args: argparse.Namespace) -> None:
     if (out / "basis.npz").exists() and not args.force:
         # Runs made with the old basis refer to it: replacing it must be asked for.
         raise ConfigError(f"{out / 'basis.npz'} exists; pass --force to replace it, or --out another folder")
+    from coevo.results.figures import scree_plot
+    from coevo.rl.train import make_basis
+
     path = out / "basis.npz"
     stream = None if args.json else sys.stderr
     if stream is not None:
@@ -369,10 +369,10 @@ def _offscreen_gl() -> None:
 
 def cmd_report(args: argparse.Namespace) -> None:
     """The report page of training runs and sweeps: figures, summary table, frames of the best designs."""
+    if args.frames < 0:  # before the imports below (pandas, matplotlib, torch: seconds)
+        raise ConfigError(f"--frames must be >= 0, got {args.frames}")
     from coevo.analysis.report import report
 
-    if args.frames < 0:
-        raise ConfigError(f"--frames must be >= 0, got {args.frames}")
     if args.frames:
         _offscreen_gl()
     out = args.out or str(Path(args.dirs[0]) / "report")
@@ -410,11 +410,11 @@ def cmd_render(args: argparse.Namespace) -> None:
 
 def cmd_eval(args: argparse.Namespace) -> None:
     """Deterministic evaluation of a checkpoint's controller on a body (default: the design policy's mean)."""
+    if args.episodes < 1:  # before the imports below (torch, rsl-rl: seconds)
+        raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
     from coevo.rl.evaluate import evaluate, evaluate_in_myosuite, load_controller, record_evaluation
     from coevo.sim.terrain import terrain_spec
 
-    if args.episodes < 1:
-        raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
     terrain = terrain_spec(args.terrain) if args.terrain else None
     ctl = load_controller(args.checkpoint)
     if args.random_start:

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from coevo.errors import InputError
-from coevo.sim.vecenv import MyoLegVecEnv
+
+if TYPE_CHECKING:  # the env's module pulls in rsl-rl and tensordict (~5 s): a bad --policy is refused before
+    from coevo.sim.vecenv import MyoLegVecEnv
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 
