@@ -62,8 +62,9 @@ def small_basis_file(small_basis, tmp_path_factory):
 # One local Ray for the tests that sweep or study in this process (a module's `pytestmark = pytest.mark.shared_ray`):
 # starting Ray costs ~10 s and each sweep or study used to start its own, and a study's tasks then start on warm
 # workers instead of importing torch and MuJoCo again. A sweep or study that finds Ray connected leaves it running
-# (as inside a study's task), and kills its actors or cancels its tasks when it stops, so no test's work outlives it.
-# A test that needs Ray down in this process (a cluster of its own, workers with another environment) says `own_ray`.
+# (as inside a study's task); a sweep kills its actors when it stops, a finished study has no tasks left. A test that
+# needs Ray down in this process says `own_ray`: a cluster of its own, workers with another environment, or a study
+# interrupted in-process, whose abandoned runs stop only with their Ray.
 SHARED_RAY_CPUS = max(os.cpu_count() or 1, 2)  # what a tiny sweep's own local Ray had: max(cores, workers x cpus)
 
 
@@ -82,10 +83,10 @@ def _ray_as_the_test_needs(request: pytest.FixtureRequest):
 
 
 def _stop_ray() -> None:
-    if "ray" in sys.modules:
-        import ray
+    if "ray" in sys.modules:  # a session that never used Ray need not import it
+        from coevo.search import cluster
 
-        ray.shutdown()
+        cluster.stop()
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
