@@ -61,7 +61,7 @@ def cmd_basis(args: argparse.Namespace) -> None:
         # Runs made with the old basis refer to it: replacing it must be asked for.
         raise ConfigError(f"{out / 'basis.npz'} exists; pass --force to replace it, or --out another folder")
     from coevo.results.figures import scree_plot
-    from coevo.rl.train import make_basis
+    from coevo.rl.basis import make_basis
 
     path = out / "basis.npz"
     stream = None if args.json else sys.stderr

@@ -13,8 +13,6 @@ import re
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from coevo.config import to_dict
 from coevo.errors import InputError
 from coevo.experiment import stored_config
@@ -57,6 +55,8 @@ def read(path: str | Path) -> dict[str, Any]:
         path = found[-1]
     if not path.is_file():
         raise CheckpointError(f"checkpoint not found: {path}")
+    import torch  # here, not above: coevo basis lists the shipped controllers without torch's seconds of import
+
     try:
         data = torch.load(path, weights_only=True, map_location="cpu")
     except Exception as err:  # torch raises several types for a damaged or unsafe file

@@ -38,13 +38,13 @@ from coevo.location import Location
 from coevo.morphology.spaces import DesignSpace, latent_from_file
 from coevo.results.store import write_part
 from coevo.rl import checkpoint
+from coevo.rl.basis import ensure_basis
 from coevo.rl.evaluate import build_models
 from coevo.rl.shipped import fitting_controller, misfit
 from coevo.rl.train import (
     code_version,
     config_hash,
     design_space,
-    ensure_basis,
     host_platform,
     keep_basis,
     run_meta,

@@ -31,12 +31,12 @@ from coevo.experiment import DEFAULT_BODY, SWEEP_BODIES, ExperimentConfig, body_
 from coevo.location import Location
 from coevo.morphology.spaces import DesignConfig, DesignSpace, latent_from_file
 from coevo.results.store import write_part
+from coevo.rl.basis import ensure_basis
 from coevo.rl.shipped import controller_name, fitting_controller
 from coevo.rl.train import (
     code_version,
     config_hash,
     design_space,
-    ensure_basis,
     host_platform,
     run_meta,
     with_run_basis,

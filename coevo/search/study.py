@@ -494,7 +494,8 @@ def _node() -> str:
 # -- the driver --------------------------------------------------------------------------------------------------
 def _place_bases(study: Study, root: Location, stream: TextIO | None) -> None:
     """Give every spectral run's folder its basis (built here where missing), so any node can run it."""
-    from coevo.rl.train import ensure_basis, keep_basis
+    from coevo.rl.basis import ensure_basis
+    from coevo.rl.train import keep_basis
 
     for run in study.runs:
         ensure_basis(run.cfg, stream)  # a no-op for other spaces and for a basis that exists

@@ -28,7 +28,8 @@ from coevo.config import ConfigError, write_config
 from coevo.errors import InputError
 from coevo.experiment import ExperimentConfig, method_name
 from coevo.location import is_uri
-from coevo.rl.train import design_space, ensure_basis
+from coevo.rl.basis import ensure_basis
+from coevo.rl.train import design_space
 
 
 def dashboard_address(address: str | None) -> str:

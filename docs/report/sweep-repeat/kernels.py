@@ -14,7 +14,8 @@ import numpy as np
 
 from coevo.config import to_dict
 from coevo.experiment import load
-from coevo.rl.train import design_space, ensure_basis, host_platform
+from coevo.rl.basis import ensure_basis
+from coevo.rl.train import design_space, host_platform
 from coevo.search.driver import _start_z, controller_weights, fitness_seeds
 from coevo.search.worker import CandidateWorker
 
