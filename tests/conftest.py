@@ -68,18 +68,45 @@ def small_basis_file(small_basis, tmp_path_factory):
 SHARED_RAY_CPUS = max(os.cpu_count() or 1, 2)  # what a tiny sweep's own local Ray had: max(cores, workers x cpus)
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _shared_ray_for_the_modules_fixtures(request: pytest.FixtureRequest):
+    # Autouse runs before a module's other module-scoped fixtures: one that sweeps finds the shared Ray up.
+    if request.node.get_closest_marker("shared_ray") is not None:
+        _start_shared_ray()
+    yield
+
+
 @pytest.fixture(autouse=True)
 def _ray_as_the_test_needs(request: pytest.FixtureRequest):
     if request.node.get_closest_marker("own_ray") is not None:
         _stop_ray()
     elif request.node.get_closest_marker("shared_ray") is not None:
-        import ray
-
-        from coevo.search import cluster
-
-        if not ray.is_initialized():
-            cluster.start(None, num_cpus=SHARED_RAY_CPUS)
+        _start_shared_ray()
     yield
+
+
+def _start_shared_ray() -> None:
+    import ray
+
+    from coevo.search import cluster
+
+    if not ray.is_initialized():
+        cluster.start(None, num_cpus=SHARED_RAY_CPUS)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    # Within a module, the tests that need Ray down run after those that share it: the shared Ray then starts once
+    # per module instead of once after each own_ray test (~9 s each). Modules keep their order, and so do the tests
+    # of each kind, so module-scoped fixtures are still made once.
+    first: dict[str, int] = {}
+    for i, item in enumerate(items):
+        first.setdefault(item.nodeid.split("::")[0], i)
+
+    def key(item: pytest.Item) -> tuple[int, bool]:
+        own = item.get_closest_marker("own_ray") is not None and item.get_closest_marker("shared_ray") is not None
+        return first[item.nodeid.split("::")[0]], own
+
+    items.sort(key=key)
 
 
 def _stop_ray() -> None:

@@ -634,9 +634,11 @@ def test_shipped_controllers_load_by_name_with_their_own_basis(name, method, cap
 @pytest.mark.parametrize("name", ["sde-sac", "fixed-sac"])
 def test_the_distilled_controllers_walk_on_the_unmodified_body(name):
     # Issue 13's "It walks", from MyoSuite's init on walk: the episodes reach the 1000-step time-out without a fall,
-    # faster than 0.8 m/s with legs crossed at most a tenth of the time. (The PPO-trained controllers all fall.)
+    # faster than 0.8 m/s with legs crossed at most a tenth of the time. (The PPO-trained controllers all fall.) One
+    # episode: on walk the mean policy runs the same episode whatever the seed (test_sweep's "evaluated once"), so 8
+    # would be this one 8 times over, at 8 times the cost.
     controller = load_controller(name)
-    result = evaluate(controller, controller.space.decode(np.zeros(controller.space.dim)).triads, "walk", episodes=8)
+    result = evaluate(controller, controller.space.decode(np.zeros(controller.space.dim)).triads, "walk", episodes=1)
     assert result["length_mean"] == 1000 and result["fell_fraction"] == 0
     assert result["gait"]["speed"] >= 0.8 and result["gait"]["crossed_fraction"] <= 0.1
     assert result["return_mean"] > 1e4
@@ -753,8 +755,8 @@ def test_ship_copies_a_runs_checkpoint_basis_and_manifest(small_basis_file, tmp_
 def test_coevo_basis_rebuilds_the_shipped_basis_and_a_missing_one_is_the_shipped_file(tmp_path, capsys):
     """`make sweep` and `coevo train` on a fresh clone get the basis the shipped sde controller was trained with."""
     from coevo.morphology.spectral import SpectralBasis
+    from coevo.rl.basis import ensure_basis
     from coevo.rl.shipped import shipped_controllers
-    from coevo.rl.train import ensure_basis
 
     shipped = shipped_controllers()["sde"] / "basis.npz"
     # Recomputed: the same sampling bit for bit; the PCA to LAPACK's rounding, which differs between CPUs.

@@ -23,6 +23,8 @@ from coevo.results import load as coevo_load
 from coevo.rl.train import train
 from coevo.search.driver import sweep
 
+pytestmark = pytest.mark.shared_ray  # the module's sweep runs on the suite's shared local Ray (conftest)
+
 BIN = Path(sys.executable).parent
 
 
