@@ -20,6 +20,7 @@ from test_sweep import TINY, keys
 from coevo.config import to_dict
 from coevo.experiment import load
 from coevo.results import load as load_table
+from coevo.search.driver import sweep
 
 pytestmark = pytest.mark.own_ray  # clusters of its own and jobs that find their Ray from the environment
 
@@ -162,7 +163,7 @@ def test_make_sweep_refuses_a_relative_output_for_a_cluster(job_config):
     assert run.returncode != 0 and "OUT must be an absolute path or a URI" in run.stdout + run.stderr
 
 
-def test_a_sweep_submitted_to_a_two_node_cluster_runs_on_both_nodes(job_config, tmp_path, monkeypatch):
+def test_a_sweep_submitted_to_or_joining_a_two_node_cluster_runs_on_both_nodes(job_config, tmp_path, monkeypatch):
     # Two nodes on loopback (ray.cluster_utils.Cluster) answer the job API once each node's dashboard agent has a
     # port of its own: with the default one, the second node's agent cannot bind and submissions get "No available
     # agent to submit job".
@@ -191,6 +192,11 @@ def test_a_sweep_submitted_to_a_two_node_cluster_runs_on_both_nodes(job_config, 
         got, cand = keys(out)
         assert got == [(0, i) for i in range(4)]
         assert cand.node.nunique() == 2  # a worker on each node, through the same submission path
+        # A driver here that joins the cluster by its address (coevo sweep --address) spreads its workers too.
+        joined = tmp_path / "joined"
+        sweep(load(str(job_config), ["sweep.generations=1", "sweep.population=4"]), joined, address=c.address)
+        got, cand = keys(joined)
+        assert got == [(0, i) for i in range(4)] and cand.node.nunique() == 2
     finally:
         coevo_cluster.stop()
         c.shutdown()

@@ -161,25 +161,6 @@ def test_fixed_body_sweep_is_the_baseline_without_search(tmp_path):
     assert load_table(run, "generations").sigma.tolist() == [0.0]
 
 
-@pytest.mark.own_ray  # a cluster of its own
-def test_two_node_cluster_runs_candidates_on_both_nodes(small_basis_file, tmp_path, monkeypatch):
-    from ray.cluster_utils import Cluster
-
-    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # every Ray port on 127.0.0.1
-    c = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
-    try:
-        c.add_node(num_cpus=1)
-        c.wait_for_nodes()
-        cfg = tiny(small_basis_file, "sweep.population=4", "sweep.generations=1")
-        sweep(cfg, tmp_path / "multi", address=c.address)
-        got, cand = keys(tmp_path / "multi")
-        assert got == [(0, i) for i in range(4)]
-        assert cand.node.nunique() == 2  # a worker on each node
-    finally:
-        cluster.stop()
-        c.shutdown()
-
-
 def _busy_workers(root_pid):
     """Ray workers started below ``root_pid`` (its local Ray) that are running a candidate now."""
     found = []
