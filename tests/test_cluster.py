@@ -172,10 +172,7 @@ def test_a_sweep_submitted_to_or_joining_a_two_node_cluster_runs_on_both_nodes(j
     from coevo.search import cluster as coevo_cluster
 
     monkeypatch.setenv("PATH", f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}")  # the job's `coevo`
-    token = Path(os.environ["RAY_AUTH_TOKEN_PATH"])  # the session's token (conftest), the client's too
-    if not token.is_file():
-        token.parent.mkdir(parents=True, exist_ok=True)
-        token.write_text(secrets.token_hex(32))
+    coevo_cluster.ensure_token_file()  # the session's token (conftest), the client's too
     dash = _free_port()
     c = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": True,
                 "dashboard_host": "127.0.0.1", "dashboard_port": dash,

@@ -51,9 +51,17 @@ def keys(run):
     return sorted(zip(c.generation, c.candidate, strict=True)), c
 
 
-def test_local_sweep_writes_every_table_once(small_basis_file, tmp_path):
-    run = tmp_path / "sweep"
-    result = sweep(tiny(small_basis_file), run)
+@pytest.fixture(scope="module")
+def default_sweep(small_basis_file, tmp_path_factory):
+    """One tiny sweep of the default inner loop, read by the tests below that need no other (one sweep fewer)."""
+    cfg = tiny(small_basis_file)
+    assert cfg.sweep.update == "checked" and cfg.sweep.check_own_body  # what test_a_check_without_the_own_body reads
+    run = tmp_path_factory.mktemp("default") / "sweep"
+    return run, sweep(cfg, run)
+
+
+def test_local_sweep_writes_every_table_once(default_sweep, small_basis_file, tmp_path):
+    run, result = default_sweep
     assert result["generations"] == 2 and not result["interrupted"]
     got, cand = keys(run)
     assert got == [(g, i) for g in range(2) for i in range(3)]  # every (generation, candidate) once
@@ -319,8 +327,7 @@ def test_a_worker_that_cannot_start_stops_the_sweep_with_its_error(small_basis_f
 
     from coevo.search.dispatch import WorkerStartError
 
-    cluster.start(None, num_cpus=2)  # the loopback settings and the token file, as a sweep makes them
-    ray.shutdown()  # then the same local Ray again, with the broken environment for its workers
+    cluster.ensure_token_file()  # the token a sweep's local Ray reads (conftest set the loopback settings)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=200 * 1024**2,
              runtime_env={"env_vars": {"MUJOCO_GL": "no-such-backend"}})  # fmt: skip
     start = time.time()
@@ -432,12 +439,15 @@ def test_the_walking_config_sweeps_the_walking_controller_scored_by_its_sampled_
     assert (c.return_std > 0).all() and c.fitness.nunique() == 3
 
 
-def test_a_check_without_the_own_body_leaves_out_the_figure_the_candidate_was_picked_for(small_basis_file, tmp_path):
+def test_a_check_without_the_own_body_leaves_out_the_figure_the_candidate_was_picked_for(
+    default_sweep, small_basis_file, tmp_path
+):
+    runs = {"true": default_sweep[0], "false": tmp_path / "false"}  # the default checks on the own body too
+    sweep(tiny(small_basis_file, "sweep.check_own_body=false"), runs["false"])
     gens, cands = {}, {}
-    for own in ("true", "false"):
-        sweep(tiny(small_basis_file, "sweep.update=checked", f"sweep.check_own_body={own}"), tmp_path / own)
-        gens[own] = load_table(tmp_path / own, "generations").sort_values("generation")
-        cands[own] = load_table(tmp_path / own, "candidates")
+    for own, run in runs.items():
+        gens[own] = load_table(run, "generations").sort_values("generation")
+        cands[own] = load_table(run, "candidates")
     for own, g in gens.items():
         for _, row in g.iterrows():
             c = cands[own][cands[own].generation == row.generation]

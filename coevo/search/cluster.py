@@ -37,7 +37,7 @@ def start(address: str | None, num_cpus: int | None = None) -> str:
     if address:
         ray.init(address=address, log_to_driver=False)
     else:
-        _ensure_token_file()
+        ensure_token_file()
         ray.init(
             num_cpus=num_cpus,
             include_dashboard=False,
@@ -48,7 +48,8 @@ def start(address: str | None, num_cpus: int | None = None) -> str:
     return ray.get_runtime_context().gcs_address
 
 
-def _ensure_token_file() -> None:
+def ensure_token_file() -> None:
+    """Make the token file ``RAY_AUTH_TOKEN_PATH`` names where it is missing, before a local Ray starts with it."""
     # A local head creates ~/.ray/auth_token itself; a token path named in RAY_AUTH_TOKEN_PATH must exist first.
     path = os.environ.get("RAY_AUTH_TOKEN_PATH")
     if path and not Path(path).is_file():
