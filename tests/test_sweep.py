@@ -625,3 +625,32 @@ def test_a_bad_replay_is_a_one_line_error(tmp_path, capsys, args, message):
     assert main(["replay", str(folder), "--controller", "sde", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
+
+
+def test_a_sweep_kills_a_worker_still_starting_only_once_it_is_up(tmp_path):
+    # Ray can lose the CPU of an actor killed during its creation (the worker stays idle, holding it, while the
+    # actor's owner lives), which hung a later sweep on the suite's shared Ray: a sweep waits for its workers first.
+    import ray
+
+    from coevo.search.driver import _stop_workers
+
+    @ray.remote(num_cpus=1)
+    class Starting:
+        def __init__(self, flag: str) -> None:
+            time.sleep(2.0)  # a sweep worker importing torch and MuJoCo
+            open(flag, "w").close()
+
+        def pid(self) -> int:
+            return os.getpid()
+
+    total = ray.cluster_resources()["CPU"]
+    up, killed = tmp_path / "up", tmp_path / "killed"
+    _stop_workers([Starting.remote(str(up))], wait_s=30.0)
+    assert up.exists()  # it finished starting before it was killed
+    _stop_workers([Starting.remote(str(killed))], wait_s=0.0)  # a failing sweep does not wait
+    deadline = time.time() + 30
+    while ray.available_resources().get("CPU", 0) < total and time.time() < deadline:
+        time.sleep(0.2)
+    assert ray.available_resources().get("CPU", 0) == total  # every CPU back for the next sweep
+    time.sleep(3.0)
+    assert not killed.exists()  # killed before its constructor ended

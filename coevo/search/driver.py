@@ -326,7 +326,7 @@ def sweep(
     cfg_dict = to_dict(cfg)
     workers = [remote.remote(cfg_dict, i, space) for i in range(sw.workers)]  # the space as data: no file needed
     session_start, session_gens = time.perf_counter(), 0
-    interrupted = False
+    interrupted, ended = False, False
     try:
         while not _done(cfg, state):
             g = state.generation
@@ -415,9 +415,10 @@ def sweep(
                     f"  env steps {state.env_steps:,}  wall {state.wall_s:.0f} s  ETA {eta}\n"
                 )
                 stream.flush()
+        ended = True
     finally:
-        for w in workers:
-            ray.kill(w)
+        # A Ray this sweep started stops with it, and a failing sweep need not wait for workers that may never start.
+        _stop_workers(workers, wait_s=30.0 if ended and not joined else 0.0)
         if joined:
             cluster.stop()
     return {
@@ -575,6 +576,22 @@ def _done(cfg: ExperimentConfig, state: _State) -> bool:
     if sw.env_steps is not None:
         return state.env_steps >= sw.env_steps
     return state.generation >= sw.generations
+
+
+def _stop_workers(workers: list[Any], wait_s: float) -> None:
+    """Kill the sweep's worker actors once each has answered a ping (or ``wait_s`` passed).
+
+    Ray can lose the CPU of an actor killed while its creation is under way: its worker process stays, idle, holding
+    the CPU lease for as long as the actor's owner lives. Where that owner outlives the sweep (a study's task, a test
+    process sharing one Ray), every later sweep on that Ray then waits for a CPU that never comes; seen when a tiny
+    sweep ended before its second worker had started. A worker that is up answers at once; one that cannot get a CPU
+    has no lease to lose and is killed after ``wait_s``.
+    """
+    import ray
+
+    ray.wait([w.pid.remote() for w in workers], num_returns=len(workers), timeout=wait_s)
+    for w in workers:
+        ray.kill(w)
 
 
 def _total_generations(cfg: ExperimentConfig, state: _State) -> int:
