@@ -4,6 +4,7 @@ import os
 import signal
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 # A suite started in the background (`cmd &`, nohup) inherits SIGINT ignored, and so would the processes the Ctrl-C
@@ -82,6 +83,7 @@ def _ray_as_the_test_needs(request: pytest.FixtureRequest):
         _stop_ray()
     elif request.node.get_closest_marker("shared_ray") is not None:
         _start_shared_ray()
+        _every_cpu_free()
     yield
 
 
@@ -107,6 +109,19 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         return first[item.nodeid.split("::")[0]], own
 
     items.sort(key=key)
+
+
+def _every_cpu_free(wait_s: float = 30.0) -> None:
+    # A CPU still held when a test starts (by an actor or task an earlier test left) would hang its sweeps: named here
+    # instead, and the shared Ray started afresh for the tests after.
+    import ray
+
+    total, deadline = ray.cluster_resources().get("CPU", 0), time.time() + wait_s
+    while (free := ray.available_resources().get("CPU", 0)) < total and time.time() < deadline:
+        time.sleep(0.2)
+    if free < total:
+        _stop_ray()
+        pytest.fail(f"the shared Ray had {total - free:g} of its {total:g} CPUs still held when this test started")
 
 
 def _stop_ray() -> None:
