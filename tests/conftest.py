@@ -88,12 +88,9 @@ def _ray_as_the_test_needs(request: pytest.FixtureRequest):
 
 
 def _start_shared_ray() -> None:
-    import ray
-
     from coevo.search import cluster
 
-    if not ray.is_initialized():
-        cluster.start(None, num_cpus=SHARED_RAY_CPUS)
+    cluster.start(None, num_cpus=SHARED_RAY_CPUS)  # a no-op where Ray is up already
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

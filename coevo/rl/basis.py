@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING, TextIO
 import numpy as np
 
 from coevo.location import is_uri
-from coevo.sim.myoleg import load_model
+from coevo.morphology.spectral import BasisConfig, SpectralBasis, compute_basis
+from coevo.sim.myoleg import MODEL_FILE, load_model
 
 if TYPE_CHECKING:
     from coevo.experiment import ExperimentConfig
-    from coevo.morphology.spectral import BasisConfig, SpectralBasis
 
 
 def ensure_basis(cfg: ExperimentConfig, stream: TextIO | None = sys.stderr) -> None:
@@ -43,9 +43,7 @@ def make_basis(cfg: BasisConfig, path: Path, prefer_shipped: bool, stream: TextI
     for bit (a rebuild on another CPU differs in LAPACK's rounding, and the controllers name their basis by SHA-256);
     else the basis is computed (~16 s on 2 cores).
     """
-    from coevo.morphology.spectral import SpectralBasis, compute_basis
     from coevo.rl.shipped import shipped_basis
-    from coevo.sim.myoleg import MODEL_FILE
 
     shipped = shipped_basis(cfg) if prefer_shipped else None
     if shipped is not None:
