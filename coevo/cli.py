@@ -619,7 +619,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "design JSON (in --config's space), 'unmodified', or 'start' (the start controller's own "
                    "body)")  # fmt: skip
     p.add_argument("--controller", help="start controller (default: sweep.controller, else the shipped one that fits)")
-    p.add_argument("--iterations", type=int, default=50, help="fine-tuning PPO iterations on the body")
+    p.add_argument("--iterations", type=int, help="fine-tuning PPO iterations on the body (default: 50 for a PPO "
+                   "start controller, 0 for a SAC one, which is scored as it is)")  # fmt: skip
     p.add_argument("--episodes", type=int, default=8, help="evaluation episodes (of sweep.eval_policy)")
     p.add_argument("--seed", type=int, default=0, help="seed of the fine-tuning and of the first episode")
     p.add_argument("--finetunes", type=int, default=1, help="fine-tunings, each with its own seed; the row is "

@@ -201,7 +201,8 @@ def _merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _read_tree(path: str | Path | Location) -> dict[str, Any]:
+def read_tree(path: str | Path | Location) -> dict[str, Any]:
+    """A config file's mapping (empty for an empty file), or a :class:`ConfigError` naming what is wrong."""
     path = Location.of(path)
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
@@ -231,7 +232,7 @@ def load_config(
     paths = [] if path is None else [path] if isinstance(path, (str, Path, Location)) else list(path)
     tree: dict[str, Any] = {}
     for p in paths:
-        layer = _read_tree(p)
+        layer = read_tree(p)
         tree = _merge(tree, migrate(layer) if migrate is not None else layer)
     parsed: list[tuple[str, Any]] = []
     for item in overrides:

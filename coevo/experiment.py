@@ -8,7 +8,7 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, get_args
 
-from coevo.config import ConfigError, flatten, from_dict, load_config, option, section, to_dict
+from coevo.config import ConfigError, flatten, from_dict, load_config, option, read_tree, section, to_dict
 from coevo.errors import InputError
 from coevo.morphology.spaces import DesignConfig
 from coevo.morphology.spectral import BasisConfig
@@ -30,11 +30,11 @@ class NetworkConfig:
 
     actor_hidden: tuple[int, ...] = option((256, 256), "actor hidden layer sizes", ge=1)
     critic_hidden: tuple[int, ...] = option((256, 256), "critic hidden layer sizes", ge=1)
-    activation: str = option("elu", "hidden activation", choices=("elu", "relu", "tanh", "selu", "lrelu"))
+    activation: str = option("relu", "hidden activation", choices=("elu", "relu", "tanh", "selu", "lrelu"))
     distribution: Literal[
         "gaussian", "heteroscedastic", "beta", "correlated", "lattice", "sigmoid", "synergy", "squashed"
     ] = option(
-        "synergy",
+        "squashed",
         "action distribution: gaussian (state-independent std), heteroscedastic (state-dependent std), beta "
         "(samples inside [0, 1], never clipped), correlated (Gaussian noise correlated across muscles and in time "
         "through random synergies), lattice (noise in the actor's latent, mapped to the muscles by its last "
@@ -42,7 +42,7 @@ class NetworkConfig:
         "synergy (one Gaussian excitation per group of muscles whose lengths move together, as DynSyn), squashed "
         "(SAC's policy: a state-dependent Gaussian through tanh, then the muscle sigmoid; train.algorithm sac)",
     )
-    init_noise_std: float = option(0.5, "initial std of the excitation noise (every distribution but beta)", gt=0)
+    init_noise_std: float = option(1.0, "initial std of the excitation noise (every distribution but beta)", gt=0)
     noise_std_max: float | None = option(
         None,
         "cap on the learned excitation noise std (gaussian, correlated, synergy, sigmoid: of the pre-activation; "
@@ -220,13 +220,13 @@ class DesignPolicyConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """How ``coevo train`` runs: budget, rollout, checkpoints, seed, networks, PPO and the design policy."""
+    """How ``coevo train`` runs: budget, rollout, checkpoints, seed, networks, learner (SAC or PPO), design policy."""
 
-    iterations: int = option(500, "PPO iterations (ignored when env_steps is set)", ge=1)
+    iterations: int = option(500, "iterations of rollout and update (ignored when env_steps is set)", ge=1)
     env_steps: int | None = option(
         None, "budget in env steps; sets iterations = ceil(env_steps / (envs * steps))", ge=1
     )
-    steps_per_env: int = option(48, "control steps each env collects per iteration", ge=1)
+    steps_per_env: int = option(64, "control steps each env collects per iteration", ge=1)
     checkpoint_every: int = option(50, "iterations between checkpoints (one is also written at the end)", ge=1)
     keep_checkpoints: int = option(3, "newest checkpoints kept in the run folder", ge=1)
     seed: int = option(0, "torch seed (policy noise, design samples, mini-batches)", ge=0)
@@ -235,7 +235,7 @@ class TrainConfig:
     )
     experiment: str | None = option(None, "results/<experiment>/<run>/ (default: the method name)")
     algorithm: Literal["ppo", "sac"] = option(
-        "ppo",
+        "sac",
         "the control learner: rsl-rl's PPO, or coevo's soft actor-critic (train.sac; network.distribution squashed)",
     )
     init: str | None = option(
@@ -321,7 +321,9 @@ class SweepConfig:
     pretrain_iterations: int = option(
         300, "without a controller: coevo train iterations of this config first (0: random weights)", ge=0
     )
-    finetune_iterations: int = option(5, "PPO iterations each candidate fine-tunes the shared controller", ge=0)
+    finetune_iterations: int = option(
+        0, "PPO iterations each candidate fine-tunes the shared controller (0: scored as it is; SAC's: 0 only)", ge=0
+    )
     finetune_lr: float = option(1e-4, "learning rate of the fine-tuning (the same for every candidate)", gt=0)
     finetune_optimizer: Literal["fresh", "carried"] = option(
         "carried", "Adam's moments: fresh per candidate, or carried with the shared controller's weights"
@@ -492,7 +494,11 @@ def resolve_config(name_or_path: str | Path | None) -> Path:
     raise ConfigError(f"config file not found: {name_or_path} (shipped configs: {', '.join(shipped)})")
 
 
-def resolve_layers(name_or_path: str | Path | None) -> list[Path]:
+#: The key a config file names the config it lays its own keys over with (``base: ppo``).
+BASE_KEY = "base"
+
+
+def named_layers(name_or_path: str | Path | None) -> list[Path]:
     """The config files a ``--config`` names, bottom first: one, or ``A+B`` for B laid over A (``fixed+sac``).
 
     A file whose own name holds a ``+`` is that file; otherwise each part is a file or a shipped config's name.
@@ -505,9 +511,41 @@ def resolve_layers(name_or_path: str | Path | None) -> list[Path]:
     return [resolve_config(part) for part in parts]
 
 
+def resolve_layers(name_or_path: str | Path | None) -> list[Path]:
+    """Every file a config is read from, bottom first: :func:`named_layers`, each below the files its ``base`` names.
+
+    A file's ``base`` is a config file (relative to the file's folder) or a shipped name, itself perhaps with a
+    ``base`` (``legacy.yaml`` says ``base: ppo``: PPO's keys, then its own).
+    """
+    out: list[Path] = []
+    for path in named_layers(name_or_path):
+        out += _with_bases(path, ())
+    return out
+
+
+def _with_bases(path: Path, below: tuple[Path, ...]) -> list[Path]:
+    if path.resolve() in below:
+        chain = " -> ".join(p.name for p in (*below, path))
+        raise ConfigError(f"config {path}: its {BASE_KEY} chain comes back to it ({chain})")
+    base = read_tree(path).get(BASE_KEY)
+    if base is None:
+        return [path]
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"config {path}: {BASE_KEY} must name a config file or shipped config, got {base!r}")
+    beside = path.parent / base
+    layers: list[Path] = []
+    for part in [beside] if beside.is_file() else named_layers(base):
+        layers += _with_bases(part, (*below, path.resolve()))
+    return [*layers, path]
+
+
+def _without_base(tree: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in tree.items() if k != BASE_KEY}
+
+
 def config_label(name_or_path: str | Path | None) -> str:
     """A short name for what ``--config`` named: each layer's file stem, joined by ``+`` (``fixed+sac-mirror``)."""
-    return "+".join(path.stem for path in resolve_layers(name_or_path))
+    return "+".join(path.stem for path in named_layers(name_or_path))
 
 
 def load(
@@ -519,7 +557,7 @@ def load(
     over A's (see :func:`resolve_layers`). ``values``: overrides already parsed (``{"train.seed": 1}``), applied
     last.
     """
-    return load_config(ExperimentConfig, resolve_layers(path), overrides, values=values)
+    return load_config(ExperimentConfig, resolve_layers(path), overrides, migrate=_without_base, values=values)
 
 
 def changes(name_or_path: str | Path) -> dict[str, Any]:

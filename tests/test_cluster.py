@@ -77,7 +77,7 @@ def head(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def job_config(small_basis_file, tmp_path_factory):
-    cfg = load("default", [*TINY, f"design.basis={small_basis_file}"])
+    cfg = load("ppo", [*TINY, f"design.basis={small_basis_file}"])
     path = tmp_path_factory.mktemp("cfg") / "tiny.yaml"
     path.write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
     return path

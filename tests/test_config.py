@@ -47,9 +47,9 @@ def test_yaml_file_errors(tmp_path):
 
 
 def test_a_config_of_layers_lays_each_over_the_ones_before(tmp_path, monkeypatch):
-    # fixed states the design space, sac the learner: together both, and the later layer wins a key both state.
-    both = load("fixed+sac")
-    assert (both.design.space, both.train.algorithm, both.sim.num_envs) == ("fixed", "sac", 16)
+    # fixed states the design space, ppo the learner: together both, and the later layer wins a key both state.
+    both = load("fixed+ppo")
+    assert (both.design.space, both.train.algorithm, both.sim.num_envs) == ("fixed", "ppo", 64)
     assert load("fixed+direct").design.space == "direct" and load("direct+fixed").design.space == "fixed"
     mirror = tmp_path / "mirror.yaml"
     mirror.write_text("train:\n  symmetry:\n    augmentation: true\n")
@@ -64,6 +64,27 @@ def test_a_config_of_layers_lays_each_over_the_ones_before(tmp_path, monkeypatch
         load("fixed+")
     with pytest.raises(ConfigError, match="config file not found: nope"):
         load("fixed+nope")
+
+
+def test_a_config_file_lays_its_keys_over_the_base_it_names(tmp_path):
+    # base: a shipped name or a file beside it, itself perhaps with a base; its keys under the file's own.
+    (tmp_path / "short.yaml").write_text("base: ppo\ntask:\n  max_episode_steps: 30\n")
+    (tmp_path / "mine.yaml").write_text("base: short.yaml\nsim:\n  num_envs: 8\n")
+    cfg = load(tmp_path / "mine.yaml")
+    assert (cfg.train.algorithm, cfg.task.max_episode_steps, cfg.sim.num_envs) == ("ppo", 30, 8)
+    assert config_label(tmp_path / "mine.yaml") == "mine"  # the label names what was asked for
+    assert load(f"{tmp_path / 'mine.yaml'}+sac").train.algorithm == "sac"
+    assert load("legacy").train.algorithm == "ppo" and load("legacy").train.network.distribution == "gaussian"
+    (tmp_path / "loop.yaml").write_text("base: mine.yaml\n")
+    (tmp_path / "short.yaml").write_text("base: loop.yaml\n")
+    with pytest.raises(ConfigError, match="base chain comes back to it"):
+        load(tmp_path / "mine.yaml")
+    (tmp_path / "bad.yaml").write_text("base: [ppo]\n")
+    with pytest.raises(ConfigError, match="base must name a config"):
+        load(tmp_path / "bad.yaml")
+    (tmp_path / "gone.yaml").write_text("base: nowhere\n")
+    with pytest.raises(ConfigError, match="config file not found: nowhere"):
+        load(tmp_path / "gone.yaml")
 
 
 def test_env_from_config():
@@ -88,10 +109,15 @@ def test_shipped_configs_load_and_build_their_design_spaces(small_basis_file, mu
         assert make_space(cfg.design, muscle_names).dim == dim, name
     assert changes("random_starts") == {"task.random_start": True, "sweep.eval_policy": "expected",
                                         "sweep.eval_seeds": "fixed"}  # fmt: skip
-    assert changes("walking") == {"train.init": "sde-sac", "train.network.distribution": "sigmoid",
-                                  "train.network.activation": "relu", "train.network.init_noise_std": 0.1,
-                                  "train.ppo.schedule": "adaptive", "sweep.finetune_iterations": 0,
+    assert changes("walking") == {"sim.num_envs": 64, "train.steps_per_env": 48, "train.algorithm": "ppo",
+                                  "train.init": "sde-sac", "train.network.distribution": "sigmoid",
+                                  "train.network.init_noise_std": 0.1, "train.ppo.schedule": "adaptive",
                                   "sweep.eval_policy": "sampled", "sweep.eval_episodes": 8}  # fmt: skip
+    # ppo states what PPO's learner changes from the default's SAC, and sac repeats the default.
+    assert changes("ppo") == {"sim.num_envs": 64, "train.steps_per_env": 48, "train.algorithm": "ppo",
+                              "train.network.activation": "elu", "train.network.distribution": "synergy",
+                              "train.network.init_noise_std": 0.5, "sweep.finetune_iterations": 5}  # fmt: skip
+    assert changes("sac") == {}
     cfg = load("no_symmetry")
     assert cfg.basis.symmetric is False and cfg.design.basis != load().design.basis
     asym = compute_basis(model, cfg.basis.__class__(samples=300, symmetric=False), "m", progress=False)

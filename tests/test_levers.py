@@ -316,7 +316,7 @@ def test_the_synergy_residual_is_the_block_gaussian_and_starts_as_the_pure_syner
     draws = dist.sample()
     torch.testing.assert_close(torch.cov(draws.T), cov, atol=0.02, rtol=0.0)
     # In an actor, the offsets start at zero: the mean is the pure synergy policy's.
-    net = load("default", ["train.network.distribution=synergy", "train.network.muscle_residual=0.1"]).train.network
+    net = load("ppo", ["train.network.distribution=synergy", "train.network.muscle_residual=0.1"]).train.network
     obs = TensorDict({"policy": torch.randn(4, 12)}, batch_size=[4])
     actor = MLPModel(obs, {"actor": ["policy"]}, "actor", 80, [16], distribution_cfg=distribution_cfg(net))
     assert isinstance(actor.distribution, ResidualSynergyDistribution)
@@ -392,12 +392,12 @@ def test_the_clipped_gaussian_mean_tends_to_the_clipped_mean_as_the_noise_vanish
     ],
 )  # fmt: skip
 def test_each_lever_trains_checkpoints_and_resumes(levers, small_basis_file, tmp_path):
-    cfg = load("default", [*TINY, f"design.basis={small_basis_file}", *levers])
+    cfg = load("ppo", [*TINY, f"design.basis={small_basis_file}", *levers])
     run = tmp_path / "run"
     train(cfg, run)
     first = checkpoint.read(run)
     assert first["iter"] == 1
-    more = load("default", [*TINY, f"design.basis={small_basis_file}", *levers, "train.iterations=3"])
+    more = load("ppo", [*TINY, f"design.basis={small_basis_file}", *levers, "train.iterations=3"])
     out = train(more, run, resume=True)
     rows = pd.read_parquet(run / "training").sort_values("iteration")
     assert rows["iteration"].tolist() == [0, 1, 2] and out["env_steps"] == 3 * 4 * 8
@@ -410,13 +410,13 @@ def test_each_lever_trains_checkpoints_and_resumes(levers, small_basis_file, tmp
 
 
 def test_beta_and_sigmoid_samples_stay_in_range_and_reach_the_envs_unclipped(tmp_path):
-    gauss = load("fixed", [*TINY, "train.network.distribution=gaussian", "train.iterations=1"])
+    gauss = load("ppo+fixed", [*TINY, "train.network.distribution=gaussian", "train.iterations=1"])
     train(gauss, tmp_path / "gauss")
     # The Gaussian's initial noise (std 0.5 around means near 0): about half the excitations fall outside [0, 1].
     assert pd.read_parquet(tmp_path / "gauss" / "training")["action_clipped"].iloc[0] > 0.3
     env = MyoLegVecEnv("walk", SimConfig(num_envs=8, threads=1))
     for name in ("beta", "sigmoid"):
-        cfg = load("fixed", [*TINY, f"train.network.distribution={name}", "train.iterations=2"])
+        cfg = load("ppo+fixed", [*TINY, f"train.network.distribution={name}", "train.iterations=2"])
         train(cfg, tmp_path / name)
         rows = pd.read_parquet(tmp_path / name / "training")
         assert (rows["action_clipped"] == 0).all()
@@ -432,7 +432,7 @@ def test_a_beta_started_low_starts_every_muscle_at_that_mean_excitation(tmp_path
     # rsl-rl's Beta starts every muscle near 0.5; beta_init_mean moves that start and nothing else.
     means = {}
     for over in ([], ["train.network.beta_init_mean=0.15"]):
-        cfg = load("fixed", [*TINY, "train.network.distribution=beta", "train.iterations=1", *over])
+        cfg = load("ppo+fixed", [*TINY, "train.network.distribution=beta", "train.iterations=1", *over])
         run = tmp_path / str(len(over))
         train(cfg, run)
         assert (pd.read_parquet(run / "training")["action_clipped"] == 0).all()
@@ -453,8 +453,8 @@ def test_a_beta_started_low_starts_every_muscle_at_that_mean_excitation(tmp_path
 def test_the_noise_std_cap_holds_while_the_entropy_bonus_pushes_the_std_up(tmp_path):
     # A strong entropy bonus grows every muscle's std; the cap (rsl-rl's std_range) stops it at noise_std_max.
     push = [*TINY, "train.iterations=3", "train.network.init_noise_std=0.3", "train.ppo.entropy_coef=1.0"]
-    train(load("fixed", push), tmp_path / "free")
-    train(load("fixed", [*push, "train.network.noise_std_max=0.3"]), tmp_path / "capped")
+    train(load("ppo+fixed", push), tmp_path / "free")
+    train(load("ppo+fixed", [*push, "train.network.noise_std_max=0.3"]), tmp_path / "capped")
     free = pd.read_parquet(tmp_path / "free" / "training")["action_std"]
     capped = pd.read_parquet(tmp_path / "capped" / "training")["action_std"]
     assert free.iloc[-1] > 0.3 + 1e-4
@@ -469,7 +469,7 @@ def test_the_reward_scale_reaches_the_critic_but_not_the_reported_returns(tmp_pa
     runs = {}
     for scale in (1.0, 0.1):
         over = [*TINY, "train.iterations=1", "train.steps_per_env=16", f"train.ppo.reward_scale={scale}"]
-        train(load("fixed", over), tmp_path / str(scale))
+        train(load("ppo+fixed", over), tmp_path / str(scale))
         runs[scale] = pd.read_parquet(tmp_path / str(scale) / "training").iloc[0]
     assert runs[0.1]["return_mean"] == runs[1.0]["return_mean"]
     assert runs[0.1]["loss_value"] < 0.05 * runs[1.0]["loss_value"]
@@ -479,7 +479,7 @@ def test_an_update_that_diverges_stops_the_run_with_one_line_naming_it(tmp_path,
     # Rewards scaled past float32's range overflow the value loss: PPO's first update leaves NaN weights, which
     # without the check surface as torch's "normal expects all elements of std >= 0.0" at the next draw.
     over = [*TINY, "train.iterations=3", "train.ppo.reward_scale=1e38"]
-    args = ["train", "--config", "fixed", "--out", str(tmp_path / "run")]
+    args = ["train", "--config", "ppo+fixed", "--out", str(tmp_path / "run")]
     assert main([*args, *(x for kv in over for x in ("--set", kv))]) == 2
     err = capsys.readouterr().err
     assert "coevo train: error: PPO's update left" in err and "non-finite (actor." in err
@@ -522,7 +522,7 @@ def test_gaussian_checkpoints_made_before_the_levers_still_load(tmp_path, capsys
 )
 def test_a_bad_lever_value_is_a_one_line_error(override, message, capsys):
     budget = ["--set", "train.iterations=1", "--set", "sim.num_envs=2"]  # a value that is not refused fails fast
-    assert main(["train", "--config", "fixed", *budget, *(a for o in override.split() for a in ("--set", o))]) == 2
+    assert main(["train", "--config", "ppo+fixed", *budget, *(a for o in override.split() for a in ("--set", o))]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
 
@@ -563,22 +563,22 @@ def test_the_assistant_holds_the_pelvis_to_its_line_and_the_trunk_upright():
 def test_the_assistance_fades_over_its_share_of_the_run_and_a_resumed_run_keeps_the_schedule(tmp_path):
     over = [*TINY, "train.iterations=4", "train.assist.strength=1", "train.assist.until=1"]
     run = tmp_path / "run"
-    train(load("fixed", over), run)
+    train(load("ppo+fixed", over), run)
     rows = pd.read_parquet(run / "training").sort_values("iteration")
     assert rows["assist"].tolist() == [1.0, 0.75, 0.5, 0.25]
     for path in checkpoint.checkpoints(run)[-2:]:  # as if it had stopped after iteration 1
         path.unlink()
-    train(load("fixed", over), run, resume=True)
+    train(load("ppo+fixed", over), run, resume=True)
     rows = pd.read_parquet(run / "training").sort_values("iteration")
     assert rows["iteration"].tolist() == [0, 1, 2, 3] and rows["assist"].tolist() == [1.0, 0.75, 0.5, 0.25]
-    train(load("fixed", [*TINY, "train.iterations=1"]), tmp_path / "plain")  # the default: no assistance
+    train(load("ppo+fixed", [*TINY, "train.iterations=1"]), tmp_path / "plain")  # the default: no assistance
     assert (pd.read_parquet(tmp_path / "plain" / "training")["assist"] == 0).all()
 
 
 def test_a_linear_learning_rate_falls_over_the_run_and_a_resumed_run_keeps_it(tmp_path):
     over = [*TINY, "train.iterations=4", "train.ppo.schedule=linear", "train.ppo.learning_rate=0.001"]
     run = tmp_path / "run"
-    train(load("fixed", over), run)
+    train(load("ppo+fixed", over), run)
     falling = [1e-3, 7.5e-4, 5e-4, 2.5e-4]
     rows = pd.read_parquet(run / "training").sort_values("iteration")
     np.testing.assert_allclose(rows["learning_rate"], falling, rtol=1e-6)
@@ -586,12 +586,12 @@ def test_a_linear_learning_rate_falls_over_the_run_and_a_resumed_run_keeps_it(tm
     assert saved["iter"] == 1 and saved["optimizer_state_dict"]["param_groups"][0]["lr"] == pytest.approx(5e-4)
     for path in checkpoint.checkpoints(run)[-2:]:  # as if it had stopped after iteration 1
         path.unlink()
-    train(load("fixed", over), run, resume=True)
+    train(load("ppo+fixed", over), run, resume=True)
     rows = pd.read_parquet(run / "training").sort_values("iteration")
     assert rows["iteration"].tolist() == [0, 1, 2, 3]
     np.testing.assert_allclose(rows["learning_rate"], falling, rtol=1e-6)
     # Started from a controller, the schedule is the new run's: it starts again at its own rate.
-    train(load("fixed", [*over, f"train.init={run}", "train.iterations=2"]), tmp_path / "next")
+    train(load("ppo+fixed", [*over, f"train.init={run}", "train.iterations=2"]), tmp_path / "next")
     rows = pd.read_parquet(tmp_path / "next" / "training").sort_values("iteration")
     np.testing.assert_allclose(rows["learning_rate"], [1e-3, 5e-4], rtol=1e-6)
 
@@ -612,8 +612,8 @@ def test_shipped_controllers_load_by_name_with_their_own_basis(name, method, cap
 
     assert name in shipped_controllers()
     controller = load_controller(name)
-    if name == method:  # made with today's default networks, so a default sweep fine-tunes it
-        assert controller.cfg.train.network == load("default" if method == "sde" else method).train.network
+    if name == method:  # made with PPO's default networks, so a sweep of the ppo layer fine-tunes it
+        assert controller.cfg.train.network == load("ppo" if method == "sde" else f"ppo+{method}").train.network
     elif name.endswith("-sac"):  # SAC's policy distilled into coevo's actor: its excitation mapping and layers
         assert (controller.cfg.train.network.distribution, controller.cfg.train.network.activation) == (
             "sigmoid",
@@ -650,7 +650,7 @@ def test_a_final_from_a_shipped_controller_records_it_by_name(tmp_path):
 
     assert main(["final", "unmodified", "--controller", "fixed", "--iterations", "1", "--episodes", "1",
                  "--out", str(tmp_path / "f"), "--set", "sweep.worker_envs=2", "--set", "train.steps_per_env=8",
-                 "--set", "task.max_episode_steps=20", "--config", "fixed"]) == 0  # fmt: skip
+                 "--set", "task.max_episode_steps=20", "--config", "ppo+fixed"]) == 0  # fmt: skip
     assert store.load(tmp_path / "f", "finals").controller.tolist() == ["fixed"]
     # Any other checkpoint keeps its path, as given.
     copy = tmp_path / "mine" / "model_976.pt"
@@ -664,7 +664,7 @@ def test_a_final_of_the_start_controllers_own_body_is_the_start_body_not_a_desig
     from coevo.analysis.comparison import with_entrants
 
     tiny = ["--iterations", "1", "--episodes", "1", "--set", "sweep.worker_envs=2", "--set", "train.steps_per_env=8",
-            "--set", "task.max_episode_steps=20", "--out", str(tmp_path / "f")]  # fmt: skip
+            "--set", "task.max_episode_steps=20", "--out", str(tmp_path / "f"), "--config", "ppo"]  # fmt: skip
     assert main(["final", "sde", "--controller", "sde", *tiny]) == 0
     # `start` names the same body through the start controller, whichever it is: the same row, to the digit.
     assert main(["final", "start", "--controller", "sde", "--label", "by-name", *tiny]) == 0
@@ -680,7 +680,7 @@ def test_a_final_of_the_start_controllers_own_body_is_the_start_body_not_a_desig
     assert named.z.tolist() == own.z.tolist()
     assert (named.return_before, named.return_mean) == (own.return_before, own.return_mean)
     # The shipped fixed controller's own body is a reference of its own, not more seeds of sde's start body.
-    assert main(["final", "start", "--controller", "fixed", "--config", "fixed", *tiny]) == 0
+    assert main(["final", "start", "--controller", "fixed", *tiny, "--config", "ppo+fixed"]) == 0
     names = with_entrants(store.load(tmp_path / "f", "finals")).set_index("entrant").entrant_name
     assert (names["start-fixed"], names["start-sde"]) == ("start body (fixed)", "start body")
 
@@ -690,18 +690,18 @@ def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():
     from coevo.rl.train import design_space, run_meta
 
     sde = shipped_controllers()["sde"]
-    cfg = load("default", [f"design.basis={sde / 'basis.npz'}"])
+    cfg = load("ppo", [f"design.basis={sde / 'basis.npz'}"])
     assert fitting_controller(run_meta(cfg, design_space(cfg))) == sde
-    fixed = load("fixed")
+    fixed = load("ppo+fixed")
     assert fitting_controller(run_meta(fixed, design_space(fixed))) == shipped_controllers()["fixed"]
-    other_net = load("fixed", ["train.network.actor_hidden=[64]"])
+    other_net = load("ppo+fixed", ["train.network.actor_hidden=[64]"])
     assert fitting_controller(run_meta(other_net, design_space(other_net))) is None
     # The networks decide between controllers of one method: a Gaussian config gets the Gaussian one.
-    gaussian = load("default", [f"design.basis={sde / 'basis.npz'}", "train.network.distribution=gaussian"])
+    gaussian = load("ppo", [f"design.basis={sde / 'basis.npz'}", "train.network.distribution=gaussian"])
     assert fitting_controller(run_meta(gaussian, design_space(gaussian))) == shipped_controllers()["sde-gaussian"]
     walking = load("walking", [f"design.basis={sde / 'basis.npz'}"])  # the distilled controllers' networks
     assert fitting_controller(run_meta(walking, design_space(walking))) == shipped_controllers()["sde-sac"]
-    direct = load("direct")
+    direct = load("ppo+direct")
     assert fitting_controller(run_meta(direct, design_space(direct))) is None  # no direct controller shipped
 
 
@@ -711,17 +711,17 @@ def test_a_basis_rebuilt_on_another_cpu_is_named_as_why_the_shipped_controller_d
     from coevo.rl.train import design_space, run_meta
 
     sde = shipped_controllers()["sde"]
-    cfg = load("default", [f"design.basis={sde / 'basis.npz'}"])
+    cfg = load("ppo", [f"design.basis={sde / 'basis.npz'}"])
     assert misfit(run_meta(cfg, design_space(cfg))) is None  # the shipped basis: sde fits
     # The same basis but for the last bits of its vectors, as `coevo basis` gives it on another CPU.
     basis = SpectralBasis.load(sde / "basis.npz")
     basis.vectors[:, -1] = np.nextafter(basis.vectors[:, -1], 2.0)
     basis.save(tmp_path / "basis.npz")
-    rebuilt = load("default", [f"design.basis={tmp_path / 'basis.npz'}"])
+    rebuilt = load("ppo", [f"design.basis={tmp_path / 'basis.npz'}"])
     reason = misfit(run_meta(rebuilt, design_space(rebuilt)))
     assert reason is not None and "the shipped sde" in reason and "another basis" in reason
     assert "copied from the shipped controllers" in reason and "\n" not in reason
-    other_net = load("fixed", ["train.network.actor_hidden=[64]"])
+    other_net = load("ppo+fixed", ["train.network.actor_hidden=[64]"])
     assert misfit(run_meta(other_net, design_space(other_net))) is None  # no controller of these networks
 
 
@@ -734,7 +734,7 @@ def test_an_unknown_controller_name_is_a_one_line_error(capsys):
 def test_ship_copies_a_runs_checkpoint_basis_and_manifest(small_basis_file, tmp_path):
     from coevo.rl.shipped import own_basis, ship
 
-    cfg = load("default", [*TINY, f"design.basis={small_basis_file}"])
+    cfg = load("ppo", [*TINY, f"design.basis={small_basis_file}"])
     train(cfg, tmp_path / "run")
     folder = ship(tmp_path / "run", "tiny", into=tmp_path / "models")
     assert [p.name for p in checkpoint.checkpoints(folder)] == ["model_1.pt"]
@@ -743,7 +743,7 @@ def test_ship_copies_a_runs_checkpoint_basis_and_manifest(small_basis_file, tmp_
     assert facts["method"] == "sde" and facts["env_steps"] == 2 * 4 * 8 and facts["iteration"] == 1
     assert facts["init"] is None and facts["total_env_steps"] == facts["env_steps"]
     # A run continued from that controller (train.init) counts its env steps too.
-    more = load("default", [*TINY, f"design.basis={small_basis_file}", f"train.init={folder}"])
+    more = load("ppo", [*TINY, f"design.basis={small_basis_file}", f"train.init={folder}"])
     train(more, tmp_path / "more")
     facts = json.loads((ship(tmp_path / "more", "more", into=tmp_path / "models") / "manifest.json").read_text())
     assert facts["init"] == str(folder) and facts["init_env_steps"] == 64 and facts["total_env_steps"] == 128
@@ -772,7 +772,7 @@ def test_coevo_basis_rebuilds_the_shipped_basis_and_a_missing_one_is_the_shipped
     assert main(["basis", "--out", str(tmp_path / "b"), "--if-missing"]) == 0
     assert (tmp_path / "b" / "basis.npz").read_bytes() == shipped.read_bytes()
     assert "copying the shipped controllers' basis" in capsys.readouterr().err
-    ensure_basis(load("default", [f"design.basis={tmp_path / 'c' / 'basis.npz'}"]))
+    ensure_basis(load("ppo", [f"design.basis={tmp_path / 'c' / 'basis.npz'}"]))
     assert (tmp_path / "c" / "basis.npz").read_bytes() == shipped.read_bytes()
 
 
@@ -780,7 +780,7 @@ def test_bench_learn_reads_finished_runs_and_refuses_another_configs_folder(tmp_
     from coevo.config import ConfigError
     from coevo.rl.learn_bench import Entrant, at_wall, run_learn_bench
 
-    a = load("fixed", TINY)
+    a = load("ppo+fixed", TINY)
     budget = 2 * 4 * 8  # two iterations
     figures, text = run_learn_bench([Entrant("a", a)], budget, tmp_path, stream=None)
     rows = pd.read_parquet(tmp_path / "a" / "training")
@@ -800,7 +800,7 @@ def test_bench_learn_reads_finished_runs_and_refuses_another_configs_folder(tmp_
     again, _ = run_learn_bench([Entrant("a", a)], budget, tmp_path, stream=None)  # read, not trained again
     assert pd.read_parquet(tmp_path / "a" / "training").equals(rows)
     assert json.dumps(again["entrants"][0]["marks"]) == json.dumps(figures["entrants"][0]["marks"])  # NaN-safe
-    other = load("fixed", [*TINY, "train.ppo.learning_rate=0.01"])
+    other = load("ppo+fixed", [*TINY, "train.ppo.learning_rate=0.01"])
     with pytest.raises(ConfigError, match="another config"):
         run_learn_bench([Entrant("a", other)], budget, tmp_path, stream=None)
     assert main(["bench", "learn", "--env-steps", "0"]) == 2

@@ -80,7 +80,7 @@ def test_tables_on_s3_replace_by_name_and_read_back_validated(s3):
 
 def test_a_sweep_writes_to_s3_and_resumes_there(s3, small_basis_file):
     run = f"s3://{BUCKET}/sweeps/debug"
-    cfg = load("default", [*TINY, f"design.basis={small_basis_file}", "sweep.generations=1"])
+    cfg = load("ppo", [*TINY, f"design.basis={small_basis_file}", "sweep.generations=1"])
     assert sweep(cfg, run)["generations"] == 1
     stored = _objects(s3, "sweeps/debug/")
     assert "sweeps/debug/sweep_state.pt" in stored and "sweeps/debug/best_design.json" in stored
@@ -122,7 +122,7 @@ def test_a_study_on_s3_runs_and_reports_from_the_bucket(s3, small_basis_file, tm
 
     base = tmp_path / "tiny.yaml"
     sets = [*TINY, f"design.basis={small_basis_file}", "train.iterations=4", "train.checkpoint_every=2"]
-    base.write_text(yaml.safe_dump(to_dict(load("default", sets))))
+    base.write_text(yaml.safe_dump(to_dict(load("ppo", sets))))
     study = tmp_path / "s3-study.yaml"
     study.write_text(yaml.safe_dump({"name": "s3", "base": "tiny.yaml", "grid": {"design": ["sde", "fixed"]}}))
     root = f"s3://{BUCKET}/studies/s3"

@@ -34,7 +34,7 @@ def runs(tmp_path_factory, small_basis_file):
     for method in ("default", "fixed"):
         cfg = load(method, [*TRAIN_TINY, "train.iterations=6", f"design.basis={small_basis_file}"])
         train(cfg, root / "learning" / method)
-    sweep(load("default", [*SWEEP_TINY, f"design.basis={small_basis_file}"]), root / "sweeps" / "debug")
+    sweep(load("ppo", [*SWEEP_TINY, f"design.basis={small_basis_file}"]), root / "sweeps" / "debug")
     return root
 
 

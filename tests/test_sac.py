@@ -216,7 +216,7 @@ def test_a_sac_config_is_checked_before_any_work():
     with pytest.raises(ConfigError, match="squashed"):
         load("sac", ["train.network.distribution=synergy"])
     with pytest.raises(ConfigError, match="squashed"):
-        load("default", ["train.network.distribution=squashed"])
+        load("ppo", ["train.network.distribution=squashed"])
     with pytest.raises(ConfigError, match="mirror_loss"):
         load("sac", ["train.symmetry.mirror_loss=0.5"])
     with pytest.raises(ConfigError, match="batch_size"):
@@ -231,11 +231,23 @@ def test_a_sweep_scores_bodies_with_a_sac_controller_as_it_is_and_refuses_to_fin
     train(load("sac", base), tmp_path / "sac")
     short = [*base, f"sweep.controller={tmp_path / 'sac'}", "sweep.generations=1", "sweep.population=3",
              "sweep.workers=1", "sweep.eval_episodes=2", "sweep.worker_envs=4"]  # fmt: skip
+    # PPO's sweep settings (5 fine-tuning iterations) with a SAC controller: the controller's learner counts.
     with pytest.raises(ConfigError, match="finetune_iterations"):
-        sweep(load("sac", short), tmp_path / "refused")
-    sweep(load("sac", [*short, "sweep.finetune_iterations=0"]), tmp_path / "w")
+        sweep(load("ppo", short), tmp_path / "refused")
+    # Without a controller the SAC controller it would pretrain is refused before it trains.
+    with pytest.raises(ConfigError, match="finetune_iterations"):
+        sweep(load("sac", [*base, "sweep.finetune_iterations=2"]), tmp_path / "unborn")
+    assert not (tmp_path / "unborn" / "controller").exists()
+    sweep(load("sac", short), tmp_path / "w")  # the default's SAC: scored as it is
     c = load_table(tmp_path / "w", "candidates")
     assert len(c) == 3 and np.isfinite(c.fitness).all() and c.fitness.tolist() == c.return_before.tolist()
+    # coevo final scores a SAC start controller as it is too, and refuses to fine-tune it.
+    from coevo.search.final import final
+
+    row = final(load("sac", short), "start", tmp_path / "fin", episodes=1, controller=str(tmp_path / "sac"))
+    assert row["finetune_iterations"] == 0 and np.isfinite(row["return_mean"])
+    with pytest.raises(ConfigError, match="--iterations 2: the start controller .* is SAC's"):
+        final(load("sac", short), "start", tmp_path / "fin", 2, episodes=1, controller=str(tmp_path / "sac"))
 
 
 def test_bench_train_measures_sacs_loop_against_sac_over_myosuites_envs_in_a_loop(small_basis_file):

@@ -32,7 +32,7 @@ def tiny_study(small_basis_file, tmp_path):
     """A study of four tiny training runs (two designs x two seeds) over a tiny base config."""
     base = tmp_path / "tiny.yaml"
     sets = dict(s.split("=", 1) for s in TINY)
-    tree: dict = {}
+    tree: dict = {"base": "ppo"}  # PPO's rollouts and its fine-tuning in the sweeps (TINY's keys)
     for key, raw in {**sets, "design.basis": str(small_basis_file)}.items():
         node = tree
         *parents, leaf = key.split(".")
@@ -70,10 +70,12 @@ def test_a_study_file_becomes_runs_named_from_their_cells(tiny_study):
 def test_a_study_lays_configs_it_names_as_layers(tiny_study):
     # base and design take A+B as --config does; a part may be a file beside the study or a shipped name.
     tree = yaml.safe_load(tiny_study.read_text())
-    tree.update(base="sac+tiny.yaml", grid={"design": ["fixed+direct"]})
+    tree.update(base="tiny.yaml+sac", grid={"design": ["fixed+direct"]})  # tiny.yaml is PPO's (base: ppo)
     tiny_study.write_text(yaml.safe_dump(tree))
     (run,) = load_study(tiny_study).runs
-    assert (run.cfg.train.algorithm, run.cfg.sim.num_envs, run.cfg.design.space) == ("sac", 4, "direct")
+    cfg = run.cfg
+    got = (cfg.train.algorithm, cfg.sim.num_envs, cfg.task.max_episode_steps, cfg.design.space)
+    assert got == ("sac", 16, 20, "direct")
 
 
 def test_the_shipped_studies_are_valid():

@@ -43,7 +43,7 @@ TINY = [
 
 
 def tiny(basis, *more):
-    return load("default", [*TINY, f"design.basis={basis}", *more])
+    return load("ppo", [*TINY, f"design.basis={basis}", *more])
 
 
 def keys(run):
@@ -163,7 +163,7 @@ def test_a_sweep_and_a_final_make_a_missing_basis_and_a_final_takes_either_body(
 
 def test_fixed_body_sweep_is_the_baseline_without_search(tmp_path):
     run = tmp_path / "fixed"
-    sweep(load("fixed", [*TINY, "sweep.generations=1", "sweep.pretrain_iterations=0"]), run)
+    sweep(load("ppo+fixed", [*TINY, "sweep.generations=1", "sweep.pretrain_iterations=0"]), run)
     _, cand = keys(run)
     assert len(cand) == 3 and cand.z.map(len).eq(0).all()
     assert load_table(run, "generations").sigma.tolist() == [0.0]
@@ -224,7 +224,7 @@ def test_a_candidate_out_of_attempts_is_a_failed_row_and_the_sweep_goes_on(small
 
 def test_a_killed_driver_resumes_with_every_key_once(small_basis_file, tmp_path):
     run = tmp_path / "s"
-    args = [sys.executable, "-m", "coevo.cli", "sweep", "--local", "--out", str(run),
+    args = [sys.executable, "-m", "coevo.cli", "sweep", "--local", "--out", str(run), "--config", "ppo",
             *[f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}", "sweep.generations=3"]]]  # fmt: skip
     # Its own process group: the driver and the local Ray it started are killed together, by group id.
     proc = subprocess.Popen(
@@ -257,7 +257,8 @@ def test_resume_needs_a_sweep_state_and_a_sound_one(small_basis_file, tmp_path):
 def test_ctrl_c_records_the_candidates_in_flight_and_resume_completes(small_basis_file, tmp_path):
     run = tmp_path / "s"
     sets = [*TINY, f"design.basis={small_basis_file}", "sweep.finetune_iterations=3"]
-    args = [sys.executable, "-m", "coevo.cli", "sweep", "--local", "--out", str(run), *[f"--set={s}" for s in sets]]
+    args = [sys.executable, "-m", "coevo.cli", "sweep", "--local", "--out", str(run), "--config", "ppo",
+            *[f"--set={s}" for s in sets]]  # fmt: skip
     proc = subprocess.Popen(
         args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(), start_new_session=True
     )
@@ -285,7 +286,7 @@ def test_ctrl_c_records_the_candidates_in_flight_and_resume_completes(small_basi
 @pytest.mark.own_ray  # the bench measures on a Ray of its own
 def test_bench_sweep_json(small_basis_file, capsys):
     sets = [f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}"]]
-    assert main(["bench", "sweep", "--generations", "2", "--seconds", "0.3", "--json", *sets]) == 0
+    assert main(["bench", "sweep", "--config", "ppo", "--generations", "2", "--seconds", "0.3", "--json", *sets]) == 0
     figures = json.loads(capsys.readouterr().out)
     one, two = figures["sweeps"]
     assert one["workers"] == 1 and two["workers"] == 2 and one["candidates"] == two["candidates"] == 3
@@ -306,18 +307,19 @@ def test_a_sweep_starts_from_a_train_runs_design_policy_mean(small_basis_file, t
     train(cfg, tmp_path / "run")
     space = design_space(cfg)
     run = str(tmp_path / "run")
-    z = _start_z(load("default", [*TINY, f"design.basis={small_basis_file}", f"sweep.start={run}"]), space, "random")
+    z = _start_z(load("ppo", [*TINY, f"design.basis={small_basis_file}", f"sweep.start={run}"]), space, "random")
     np.testing.assert_allclose(z, load_controller(run).default_z())
     assert np.abs(z).sum() > 0  # the design policy moved, so this is not z = 0
     # Unset, the start is the body the shared controller was trained on: its design policy's mean.
-    unset = load("default", [*TINY, f"design.basis={small_basis_file}"])
+    unset = load("ppo", [*TINY, f"design.basis={small_basis_file}"])
     np.testing.assert_allclose(_start_z(unset, space, run), z)
     assert not _start_z(unset, space, "random").any()  # random weights: the unmodified body
     # A direct sweep from it starts at the same body: the direct space holds every body exactly.
-    direct = design_space(load("direct"))
-    zd = _start_z(load("direct", [*TINY, f"sweep.start={run}"]), direct, "random")
+    direct = design_space(load("ppo+direct"))
+    zd = _start_z(load("ppo+direct", [*TINY, f"sweep.start={run}"]), direct, "random")
     np.testing.assert_allclose(direct.decode(zd).triads, space.decode(z).triads, atol=1e-9)
-    assert _start_z(load("fixed", [*TINY, f"sweep.start={run}"]), design_space(load("fixed")), run).shape == (0,)
+    fixed = load("ppo+fixed", [*TINY, f"sweep.start={run}"])
+    assert _start_z(fixed, design_space(fixed), run).shape == (0,)
 
 
 @pytest.mark.own_ray  # its Ray's workers get a broken environment
@@ -385,7 +387,7 @@ def test_fixed_evaluation_seeds_meet_every_generation_with_the_same_starts(tmp_p
     # The fixed body and a frozen controller: whatever differs between candidates' return_before is the seeds.
     before = {}
     for seeds in ("generation", "fixed"):
-        cfg = load("fixed", [*TINY, "sweep.update=frozen", "task.random_start=true", f"sweep.eval_seeds={seeds}"])
+        cfg = load("ppo+fixed", [*TINY, "sweep.update=frozen", "task.random_start=true", f"sweep.eval_seeds={seeds}"])
         sweep(cfg, tmp_path / seeds)
         c = load_table(tmp_path / seeds, "candidates")
         before[seeds] = c.groupby("generation").return_before.agg(["min", "max"])
@@ -467,9 +469,9 @@ def test_a_check_on_the_own_body_alone_is_refused():
     from coevo.config import ConfigError
 
     with pytest.raises(ConfigError, match="check_bodies.*check_own_body") as err:
-        load("default", ["sweep.check_own_body=false", "sweep.check_bodies=1"])
+        load("ppo", ["sweep.check_own_body=false", "sweep.check_bodies=1"])
     assert "\n" not in str(err.value)
-    load("default", ["sweep.check_own_body=false", "sweep.check_bodies=2"])  # one body besides its own is enough
+    load("ppo", ["sweep.check_own_body=false", "sweep.check_bodies=2"])  # one body besides its own is enough
 
 
 @pytest.mark.parametrize(
@@ -489,7 +491,7 @@ def test_a_bad_fine_tuning_lever_is_a_one_line_error(setting, message):
     from coevo.config import ConfigError
 
     with pytest.raises(ConfigError, match=message) as err:
-        load("default", [setting])
+        load("ppo", [setting])
     assert "\n" not in str(err.value)
 
 
@@ -497,14 +499,14 @@ def test_a_candidate_is_evaluated_once_where_every_episode_is_the_same():
     from coevo.experiment import eval_episodes
     from coevo.rl.evaluate import evaluate, load_controller
 
-    assert eval_episodes(load("default", ["terrain=walk"])) == 1
-    assert eval_episodes(load("default", ["terrain=stair"])) == 1
-    assert eval_episodes(load("default", ["terrain=rough"])) == 8
-    assert eval_episodes(load("default", ["terrain=stair", "task.random_terrain_scale=true"])) == 8
-    assert eval_episodes(load("default", ["terrain=rough", "sweep.eval_episodes=3"])) == 3
-    assert eval_episodes(load("default", ["terrain=walk", "task.random_start=true"])) == 8
-    assert eval_episodes(load("default", ["terrain=walk", "sweep.eval_policy=sampled"])) == 8
-    assert eval_episodes(load("default", ["terrain=walk", "sweep.eval_policy=expected"])) == 1
+    assert eval_episodes(load("ppo", ["terrain=walk"])) == 1
+    assert eval_episodes(load("ppo", ["terrain=stair"])) == 1
+    assert eval_episodes(load("ppo", ["terrain=rough"])) == 8
+    assert eval_episodes(load("ppo", ["terrain=stair", "task.random_terrain_scale=true"])) == 8
+    assert eval_episodes(load("ppo", ["terrain=rough", "sweep.eval_episodes=3"])) == 3
+    assert eval_episodes(load("ppo", ["terrain=walk", "task.random_start=true"])) == 8
+    assert eval_episodes(load("ppo", ["terrain=walk", "sweep.eval_policy=sampled"])) == 8
+    assert eval_episodes(load("ppo", ["terrain=walk", "sweep.eval_policy=expected"])) == 1
     # Why one is enough on walk and stair: a deterministic policy runs the same episode whatever the seed. (A batch's
     # rows may still part by the rounding of batched matrix products, README "A deterministic episode is not one
     # number", so the seeds are compared at equal batch sizes.)

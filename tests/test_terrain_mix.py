@@ -27,8 +27,8 @@ def test_a_mix_is_read_in_every_form_and_normalised():
     assert parse_terrain("stair:1+walk:1") == parse_terrain("walk+stair") == want
     assert terrain_spec({"walk": 0.25, "stair": 0.75}) == "walk:0.25+stair:0.75"
     assert terrain_spec({"stair": 3, "rough": 0}) == "stair"  # a zero weight leaves its terrain out
-    assert load("default", ["terrain={walk: 1, hilly: 3}"]).terrain == "walk:0.25+hilly:0.75"
-    assert load("default", ["terrain=rough"]).terrain == "rough"
+    assert load("ppo", ["terrain={walk: 1, hilly: 3}"]).terrain == "walk:0.25+hilly:0.75"
+    assert load("ppo", ["terrain=rough"]).terrain == "rough"
     assert even_split({"walk": 0.25, "rough": 0.75}, 8) == ["walk"] * 2 + ["rough"] * 6
     assert even_split(parse_terrain(MIX), 6) == ["walk", "walk", "rough", "rough", "hilly", "stair"]
 
@@ -45,7 +45,7 @@ def test_a_mix_is_read_in_every_form_and_normalised():
 )
 def test_a_bad_mix_is_a_one_line_error(spec, message, tmp_path, capsys):
     with pytest.raises(ConfigError, match=message):
-        load("default", [f"terrain={spec}"])
+        load("ppo", [f"terrain={spec}"])
     assert main(["train", "--set", f"terrain={spec}", "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message.split("'")[0] in err, err
@@ -150,7 +150,7 @@ def test_train_resume_and_eval_over_a_mix(small_basis_file, tmp_path):
     from coevo.rl.evaluate import evaluate, load_controller
     from coevo.rl.train import train
 
-    cfg = load("default", [*TINY, f"design.basis={small_basis_file}", f"terrain={MIX}", "train.iterations=4",
+    cfg = load("ppo", [*TINY, f"design.basis={small_basis_file}", f"terrain={MIX}", "train.iterations=4",
                            "sim.num_envs=8"])  # fmt: skip
     train(cfg, tmp_path / "run")
     rows = load_table(tmp_path / "run", "training")
@@ -183,7 +183,7 @@ def test_a_sweep_over_a_mix_scores_each_body_on_every_terrain(small_basis_file, 
 
     from coevo.search.driver import sweep
 
-    cfg = load("default", [*SWEEP, f"design.basis={small_basis_file}", f"terrain={MIX}", "sweep.eval_episodes=4",
+    cfg = load("ppo", [*SWEEP, f"design.basis={small_basis_file}", f"terrain={MIX}", "sweep.eval_episodes=4",
                            "sweep.generations=1", "sweep.workers=1"])  # fmt: skip
     sweep(cfg, tmp_path / "sweep")
     cand = load_table(tmp_path / "sweep", "candidates")
@@ -198,7 +198,7 @@ def test_the_design_policy_picks_a_body_per_terrain(small_basis_file, tmp_path):
     from coevo.rl.evaluate import design_per_terrain, evaluate, load_controller
     from coevo.rl.train import train
 
-    cfg = load("default", [*TINY, f"design.basis={small_basis_file}", f"terrain={MIX}", "train.iterations=3",
+    cfg = load("ppo", [*TINY, f"design.basis={small_basis_file}", f"terrain={MIX}", "train.iterations=3",
                            "sim.num_envs=8", "train.design_policy.learning_rate=0.05"])  # fmt: skip
     train(cfg, tmp_path / "run")
     ctl = load_controller(tmp_path / "run")

@@ -53,7 +53,7 @@ def tiny(name, basis, *more):
 @pytest.fixture(scope="module")
 def sde_run(small_basis_file, tmp_path_factory):
     run = tmp_path_factory.mktemp("runs") / "sde"
-    result = train(tiny("default", small_basis_file, "train.iterations=3"), run, stream=None)
+    result = train(tiny("ppo", small_basis_file, "train.iterations=3"), run, stream=None)
     return run, result
 
 
@@ -108,9 +108,9 @@ def test_checkpoint_holds_everything_to_continue(sde_run):
 
 def test_interrupted_run_resumed_matches_an_uninterrupted_one(small_basis_file, tmp_path):
     whole = tmp_path / "whole"
-    train(tiny("default", small_basis_file, "train.iterations=6"), whole, stream=None)
+    train(tiny("ppo", small_basis_file, "train.iterations=6"), whole, stream=None)
     cut = tmp_path / "cut"
-    train(tiny("default", small_basis_file, "train.iterations=4"), cut, stream=None)
+    train(tiny("ppo", small_basis_file, "train.iterations=4"), cut, stream=None)
     # The process "died" after iteration 3's row was written but before its checkpoint: only model_2 remains.
     (cut / "model_3.pt").unlink()
     assert store.load(cut, "training")["iteration"].tolist() == [0, 1, 2, 3]
@@ -137,13 +137,13 @@ def test_resume_keeps_the_runs_config(sde_run):
 def test_a_second_train_into_a_run_folder_is_refused(sde_run, small_basis_file):
     run, _ = sde_run
     with pytest.raises(ConfigError, match="--resume"):
-        train(tiny("default", small_basis_file), run, stream=None)
+        train(tiny("ppo", small_basis_file), run, stream=None)
 
 
 def test_design_samples_decode_in_box_and_reach_only_the_envs_that_reset(small_basis_file, muscle_names):
     from coevo.morphology.spaces import make_space
 
-    space = make_space(tiny("default", small_basis_file).design, muscle_names)
+    space = make_space(tiny("ppo", small_basis_file).design, muscle_names)
     learner = DesignLearner(space, 403, 3, DesignPolicyConfig(init_std=3.0))  # wide: many samples hit the bounds
     given = {}
 
@@ -210,7 +210,7 @@ def test_design_update_moves_the_mean_towards_higher_return(small_basis_file, mu
     from coevo.morphology.spaces import make_space
 
     torch.manual_seed(0)
-    space = make_space(tiny("default", small_basis_file).design, muscle_names)
+    space = make_space(tiny("ppo", small_basis_file).design, muscle_names)
     # (At 3e-2 the tanh policy overshoots into a wall, where tanh is flat and its samples stop carrying a signal.)
     cfg = DesignPolicyConfig(learning_rate=1e-2, min_episodes=8, distribution=distribution)
     learner = DesignLearner(space, 403, 32, cfg)
@@ -234,7 +234,7 @@ def test_the_tanh_design_policy_stays_inside_the_box_with_the_density_of_its_sam
     from coevo.morphology.spaces import make_space
 
     torch.manual_seed(0)
-    space = make_space(tiny("default", small_basis_file).design, muscle_names)
+    space = make_space(tiny("ppo", small_basis_file).design, muscle_names)
     s0 = np.zeros((512, 403), dtype=np.float32)
     squashed = DesignLearner(space, 403, 512, DesignPolicyConfig(init_std=1.0, distribution="tanh"))
     policy = squashed.policy
@@ -291,7 +291,7 @@ def test_a_config_stored_before_a_key_existed_reads_as_it_meant_then():
 def test_diverged_episodes_never_reach_the_design_update(small_basis_file, muscle_names):
     from coevo.morphology.spaces import make_space
 
-    space = make_space(tiny("default", small_basis_file).design, muscle_names)
+    space = make_space(tiny("ppo", small_basis_file).design, muscle_names)
     learner = DesignLearner(space, 403, 4, DesignPolicyConfig())
     learner.next_designs(np.arange(4), np.zeros((4, 403), dtype=np.float32))
     learner.episodes_ended(np.arange(4), np.array([1.0, 2.0, 3.0, 4.0]), np.full(4, 5), np.array([0, 1, 0, 1], bool))
@@ -436,7 +436,7 @@ def test_checkpoint_made_with_another_basis_is_refused(small_basis_file, tmp_pat
     basis = tmp_path / "basis.npz"
     basis.write_bytes(small_basis_file.read_bytes())
     run = tmp_path / "run"
-    train(tiny("default", basis), run, stream=None)
+    train(tiny("ppo", basis), run, stream=None)
     other = compute_basis(load_model(), BasisConfig(samples=600, seed=9), "x", progress=False)
     other.save(basis)  # the file the run points at now holds another basis
     # The run carries the basis it was made with: eval uses that copy; resuming with the changed file is refused.
@@ -534,13 +534,13 @@ def test_runs_stored_by_an_earlier_coevo_still_load(sde_run, tmp_path):
     assert resume_config(old).train.learn_threads == threads
     # A new config still may not say null: the key is an integer now.
     with pytest.raises(ConfigError, match="train.learn_threads"):
-        load("default", ["train.learn_threads=null"])
+        load("ppo", ["train.learn_threads=null"])
 
 
 def test_a_missing_basis_is_built_where_the_config_reads_it(tmp_path, capsys):
     """A fresh clone trains every shipped config: no_symmetry's own (asymmetric) basis is made on demand."""
     basis = tmp_path / "basis-asym" / "basis.npz"
-    args = ["train", "--config", "no_symmetry", "--out", str(tmp_path / "r"), "--set", f"design.basis={basis}",
+    args = ["train", "--config", "ppo+no_symmetry", "--out", str(tmp_path / "r"), "--set", f"design.basis={basis}",
             "--set", "basis.samples=300", *[f"--set={s}" for s in TINY], "--set", "train.iterations=1"]  # fmt: skip
     assert main(args) == 0
     assert "not found: building it" in capsys.readouterr().err
@@ -553,12 +553,12 @@ def test_a_missing_basis_is_built_where_the_config_reads_it(tmp_path, capsys):
 
 
 def test_train_init_starts_a_new_run_from_a_controller(small_basis_file, tmp_path):
-    train(tiny("default", small_basis_file), tmp_path / "a")
+    train(tiny("ppo", small_basis_file), tmp_path / "a")
     a = checkpoint.read(tmp_path / "a")
     # One iteration at a negligible learning rate: what it ends with is what it started from.
     frozen = ["train.iterations=1", "train.ppo.learning_rate=1e-12", "train.ppo.schedule=fixed",
               "train.design_policy.learning_rate=1e-12"]  # fmt: skip
-    train(tiny("default", small_basis_file, *frozen, f"train.init={tmp_path / 'a'}", "train.seed=3"), tmp_path / "b")
+    train(tiny("ppo", small_basis_file, *frozen, f"train.init={tmp_path / 'a'}", "train.seed=3"), tmp_path / "b")
     b = checkpoint.read(tmp_path / "b")
     for key in ("actor_state_dict", "critic_state_dict"):
         for name, value in a[key].items():
@@ -574,10 +574,10 @@ def test_train_init_starts_a_new_run_from_a_controller(small_basis_file, tmp_pat
     assert store.load(tmp_path / "b", "training").iteration.tolist() == [0]
     # A controller made otherwise is refused before any work, naming what differs.
     with pytest.raises(ConfigError, match="train.design_policy.distribution is 'tanh'"):
-        train(tiny("default", small_basis_file, "train.design_policy.distribution=clipped",
+        train(tiny("ppo", small_basis_file, "train.design_policy.distribution=clipped",
                    f"train.init={tmp_path / 'a'}"), tmp_path / "c")  # fmt: skip
     with pytest.raises(CheckpointError, match="another design space"):
-        train(tiny("fixed", small_basis_file, f"train.init={tmp_path / 'a'}"), tmp_path / "d")
+        train(tiny("ppo+fixed", small_basis_file, f"train.init={tmp_path / 'a'}"), tmp_path / "d")
 
 
 #: A run continuing the sde controller shipped before synergies became the default, in the settings it was made with.
@@ -591,7 +591,7 @@ def test_train_init_takes_a_controller_made_before_newer_network_keys(tmp_path):
     defaults, not as a difference from this run's networks."""
     from coevo.rl.shipped import shipped_controllers
 
-    cfg = load("default", ["sim.num_envs=4", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
+    cfg = load("ppo", ["sim.num_envs=4", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
                            "train.iterations=1", *GAUSSIAN_SDE,
                            f"design.basis={shipped_controllers()['sde-gaussian'] / 'basis.npz'}"])  # fmt: skip
     out = train(cfg, tmp_path / "s")
@@ -625,7 +625,7 @@ def test_train_init_may_cap_the_noise_of_a_controller_made_without_a_cap(tmp_pat
     shipped = checkpoint.read(shipped_controllers()["sde-gaussian"] / "model_976.pt")["actor_state_dict"]
     learned = next(v for k, v in shipped.items() if k.endswith("std_param"))
     assert float(learned.mean()) > 1.0  # the premise: uncapped, the shipped noise grew past the cap used here
-    cfg = load("default", ["sim.num_envs=4", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
+    cfg = load("ppo", ["sim.num_envs=4", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
                            "train.iterations=2", *GAUSSIAN_SDE, "train.network.noise_std_max=1.0",
                            f"design.basis={shipped_controllers()['sde-gaussian'] / 'basis.npz'}"])  # fmt: skip
     train(cfg, tmp_path / "s")
@@ -640,7 +640,7 @@ def test_a_design_policy_made_from_one_start_continues_from_random_starts(tmp_pa
     frozen values (its mean body), not divide their jitter by the normaliser's eps into NaN designs."""
     from coevo.rl.shipped import shipped_controllers
 
-    cfg = load("default", ["sim.num_envs=8", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
+    cfg = load("ppo", ["sim.num_envs=8", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
                            "train.iterations=3", "train.init=sde",
                            "train.design_policy.min_episodes=1", "task.random_start=true",
                            f"design.basis={shipped_controllers()['sde'] / 'basis.npz'}"])  # fmt: skip

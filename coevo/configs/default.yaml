@@ -1,4 +1,5 @@
-# SDE, the default (also `--config sde`): every key with its default. Other configs only state what they change.
+# SDE co-design learned by coevo's SAC, the default (also `--config sde`): every key with its default.
+# Other configs only state what they change (and may name the config they lay it over: base: ppo).
 # Override any key on the command line: coevo basis --set basis.samples=5000
 terrain: walk          # walk | rough | hilly | stair
 
@@ -19,7 +20,8 @@ design:                # the space designs are searched in
   strict: false        # true: a design outside the box is an error; false: clipped and reported
 
 sim:                   # the batched simulation (coevo.sim.MyoLegVecEnv)
-  num_envs: 64         # 64 amortise the batch's fixed cost and scale best over threads (coevo bench sim)
+  num_envs: 16         # SAC's (SB3's anchors: one gradient step per step of 16 envs); ppo: 64, which amortise the
+                       # batch's fixed cost and scale best over threads (coevo bench sim)
   threads: 2           # threads stepping the batch (MuJoCo releases the GIL)
   seed: 0              # env i draws its terrains from seed + i
 
@@ -46,24 +48,24 @@ task:                  # MyoSuite's registered values for the four walking envs
     joint_angle_rew: 5.0
     act_mag: 0.0       # effort (logged; MyoSuite weight 0)
 
-train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Training)
-  iterations: 500      # PPO iterations, unless env_steps is set
+train:                 # coevo train: SDE co-design with coevo's SAC (README: Training; --config ppo: rsl-rl's PPO)
+  iterations: 500      # iterations of rollout and update, unless env_steps is set
   env_steps: null      # budget in env steps: iterations = ceil(env_steps / (num_envs * steps_per_env))
-  steps_per_env: 48    # rollout length per env and iteration (64 envs x 48 = 3072 samples per update)
+  steps_per_env: 64    # rollout length per env and iteration (16 envs x 64, then 64 gradient steps; ppo: 64 x 48)
   checkpoint_every: 50
   keep_checkpoints: 3
   seed: 0
   learn_threads: 1     # torch threads in the update; rollout inference uses 1 (README: Training loop)
   experiment: null     # results/<experiment>/<run>/ (null: the method name, e.g. sde)
-  algorithm: ppo       # ppo (rsl-rl's) | sac (coevo's soft actor-critic, train.sac; README: coevo's own SAC)
+  algorithm: sac       # sac (coevo's soft actor-critic, train.sac; README: coevo's own SAC) | ppo (rsl-rl's, train.ppo)
   init: null           # start from this controller (a checkpoint, run folder or shipped name)
   network:
     actor_hidden: [256, 256]
     critic_hidden: [256, 256]
-    activation: elu
-    distribution: synergy        # synergy | gaussian | heteroscedastic | beta | correlated | lattice | sigmoid
-                                 # | squashed (SAC's: tanh, then the muscle sigmoid; train.algorithm sac only)
-    init_noise_std: 0.5
+    activation: relu             # ppo: elu
+    distribution: squashed       # SAC's (tanh, then the muscle sigmoid; train.algorithm sac only); PPO's: synergy
+                                 # (ppo's) | gaussian | heteroscedastic | beta | correlated | lattice | sigmoid
+    init_noise_std: 1.0          # ppo: 0.5
     noise_std_max: null          # cap on the learned std (gaussian, correlated, sigmoid, synergy; null: none)
     noise_time_correlation: 0.9  # correlated: AR(1) coefficient per control step (0.9: ~10 steps, 0.1 s)
     noise_muscle_correlation: 0.5  # correlated: share of each muscle's noise drawn through shared synergies
@@ -73,7 +75,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     muscle_residual: 0.0         # synergy: bound of each muscle's offset from its group, std of its own noise
     beta_init_mean: null         # beta: the mean excitation every muscle starts at (null: rsl-rl's, ~0.5)
     obs_normalization: true
-  ppo:
+  ppo:                 # train.algorithm ppo (coevo/configs/ppo.yaml)
     learning_rate: 0.0003
     schedule: fixed    # fixed | adaptive (fell to its 1e-5 floor within the first iterations here) | linear (to 0)
     desired_kl: 0.01
@@ -87,7 +89,7 @@ train:                 # coevo train: SDE co-design with rsl-rl PPO (README: Tra
     clip_value_loss: false # rsl-rl's clipped value loss moves a value by at most `clip` per update: too slow here
     max_grad_norm: 1.0
     reward_scale: 1.0  # PPO learns from rewards times this; reported returns stay the task's
-  sac:                 # train.algorithm sac: SB3's SAC defaults (the anchors' learner); coevo/configs/sac.yaml
+  sac:                 # train.algorithm sac: SB3's SAC defaults (the anchors' learner)
     learning_rate: 0.0003  # Adam, for the actor, both critics and the entropy coefficient
     buffer_size: 1000000   # transitions
     batch_size: 256
@@ -131,7 +133,7 @@ sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fin
   start: null          # initial mean: design JSON with z, or a train run/checkpoint (null: the controller's design)
   controller: null     # shared controller: a coevo train checkpoint or run folder (null: the shipped one if it fits)
   pretrain_iterations: 300  # without a controller: train this config first for this many iterations (0: random)
-  finetune_iterations: 5
+  finetune_iterations: 0  # PPO iterations per candidate (0: scored as it is, SAC's controller; ppo: 5)
   finetune_lr: 0.0001  # the same for every candidate of a generation (README: Sweep inner loop)
   finetune_optimizer: carried  # fresh | carried: Adam's moments travel with the shared controller's weights
   finetune_warmup: 0   # iterations of linear learning-rate warm-up

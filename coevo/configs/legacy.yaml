@@ -1,5 +1,7 @@
-# SDE with the training settings before the learning levers (coevo 0.x, issue 13's baseline): `coevo bench learn`'s
-# second row. Gaussian noise of std 0.5 whose samples the env clips at 0 and 1, and the KL-adaptive learning rate.
+# SDE by PPO with the settings before the learning levers (coevo 0.x, issue 13's baseline): `coevo bench learn`'s
+# second row. rsl-rl's PPO with Gaussian noise of std 0.5 whose samples the env clips at 0 and 1, and the
+# KL-adaptive learning rate.
+base: ppo              # coevo/configs/ppo.yaml: 64 envs, ELU, the sweep's 5 fine-tuning iterations; then these
 train:
   experiment: legacy   # results/legacy/<run>/, apart from the default's sde runs
   steps_per_env: 48

@@ -6,6 +6,7 @@
 # weight changes of 1e-4. make sweep CONFIG=walking. coevo train --config walking continues sde-sac and its design
 # policy (SDE co-design) at rsl-rl's KL-adaptive rate: at the fixed 3e-4 PPO's update diverges within 7 iterations,
 # at the adaptive one (which sits at its floor, 1e-5) it still walks after 300 k env steps (README, the comparison).
+base: ppo              # PPO's rollouts (64 envs x 48 steps), as the networks were distilled for
 train:
   init: sde-sac
   network:

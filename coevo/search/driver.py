@@ -33,7 +33,7 @@ import torch
 
 from coevo.config import ConfigError, from_dict, to_dict, write_config
 from coevo.errors import InputError
-from coevo.experiment import ExperimentConfig, NetworkConfig, method_name
+from coevo.experiment import ExperimentConfig, NetworkConfig, method_name, upgrade_stored
 from coevo.location import Location
 from coevo.morphology.spaces import DesignSpace, latent_from_file
 from coevo.results.store import write_part
@@ -85,6 +85,7 @@ def _controller(
         elif stream and (reason := misfit(expected)):
             stream.write(f"sweep: no shipped controller fits: {reason}\n")
     if path is None and sw.pretrain_iterations:
+        check_finetuning(cfg)  # the controller pretrained here is this config's learner's: refused before it trains
         # rsl-rl trains into a local folder: on object storage the controller run is staged on this node's disk
         # (what an earlier, interrupted driver stored is fetched first) and stored back when it is complete.
         stored = run_dir / "controller"
@@ -123,9 +124,10 @@ def controller_weights(cfg: ExperimentConfig, path: str | Path) -> tuple[Experim
     ours = run_meta(cfg, design_space(cfg))
     if meta.get("obs_layout") != ours["obs_layout"]:
         raise checkpoint.CheckpointError(f"{data['path']}: made for another observation layout than this sweep's")
-    # The sweep's workers build the controller's own networks.
-    net = meta["config"]["train"]["network"]
-    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, network=from_dict(NetworkConfig, net)))
+    # The sweep's workers build the controller's own networks, and it is its own learner's (SAC's is not fine-tuned).
+    stored = upgrade_stored(meta["config"])["train"]
+    net = from_dict(NetworkConfig, stored["network"])
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, network=net, algorithm=stored["algorithm"]))
     actor, critic = build_models(cfg)
     try:
         actor.load_state_dict(data["actor_state_dict"])

@@ -105,6 +105,10 @@ def entrant(source: str, cfg: ExperimentConfig, body: str = DEFAULT_BODY) -> Ent
     return Entrant(source, "train", method_name(ctl.cfg), ctl.space, ctl.default_z(), checkpoint=str(ctl.path))
 
 
+#: ``coevo final``'s fine-tuning of a PPO start controller on each final body, in PPO iterations.
+FINETUNE_ITERATIONS = 50
+
+
 def finetune_seed(seed: int, repeat: int) -> int:
     """The fine-tuning seed of ``coevo final``'s ``repeat``-th fine-tuning for ``seed`` (repeat 0: ``seed`` itself).
 
@@ -117,7 +121,7 @@ def final(
     cfg: ExperimentConfig,
     source: str,
     out: str | Path | Location,
-    iterations: int,
+    iterations: int | None = None,
     episodes: int = 8,
     seed: int = 0,
     label: str | None = None,
@@ -126,6 +130,9 @@ def final(
     body: str = DEFAULT_BODY,
 ) -> dict[str, Any]:
     """Fine-tune the start controller on ``source``'s final body for ``iterations``, evaluate ``episodes``; record.
+
+    ``iterations`` None: :data:`FINETUNE_ITERATIONS` for a PPO controller, 0 for SAC's (scored as it is: the
+    fine-tuning is PPO's, refused for a SAC controller).
 
     ``source`` is an entrant (:func:`entrant`), or :data:`START`: the start controller's own design, a row of kind
     ``start`` (as the start controller's run or name given as ``source`` is).
@@ -141,7 +148,7 @@ def final(
     ``sweep.controller``, else the shipped controller that fits ``cfg``. Returns the row written to
     ``<out>/finals/``.
     """
-    if iterations < 0:
+    if iterations is not None and iterations < 0:
         raise ConfigError(f"--iterations must be >= 0, got {iterations}")
     if episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {episodes}")
@@ -156,6 +163,12 @@ def final(
             raise ConfigError("no start controller: give --controller (a checkpoint, run folder or shipped name)")
         start = str(shipped)
     cfg, weights, start_path = controller_weights(cfg, start)
+    sac = cfg.train.algorithm == "sac"
+    if iterations is None:
+        iterations = 0 if sac else FINETUNE_ITERATIONS
+    elif iterations and sac:
+        raise ConfigError(f"--iterations {iterations}: the start controller {start} is SAC's, and the fine-tuning is "
+                          "PPO's: give 0 (the controller as it is) or leave it out")  # fmt: skip
     if entry is None:  # the start controller's own design, named as the start controller is in the row
         entry = dataclasses.replace(entrant(start_path, cfg, body), source=controller_name(start_path))
     if entry.kind == "train" and Path(entry.checkpoint).resolve() == Path(start_path).resolve():

@@ -108,7 +108,7 @@ class FinalStep:
     policy mean, a fixed run's unmodified body), with the run's seed, into the study root's ``finals`` table.
     """
 
-    iterations: int = 50
+    iterations: int | None = None  # None: 50 PPO iterations for a PPO start controller, 0 for SAC's (final.final)
     episodes: int = 8
     controller: str | None = None  # a checkpoint, run folder or shipped name (None: sweep.controller, else shipped)
     terrain: str | None = None  # the ground (a terrain or a mix) every final body meets (None: each run's own)
@@ -124,6 +124,8 @@ def _final_step(value: Any, where: str) -> FinalStep | None:
     step = FinalStep(**tree)
     for key, least in (("iterations", 0), ("episodes", 1), ("finetunes", 1)):
         got = getattr(step, key)
+        if key == "iterations" and got is None:
+            continue
         if not isinstance(got, int) or isinstance(got, bool) or got < least:
             raise ConfigError(f"{where}: final.{key} must be an integer >= {least}, got {got!r}")
     if step.body not in SWEEP_BODIES:

@@ -77,7 +77,7 @@ def _finish_step(model: mujoco.MjModel, data: mujoco.MjData) -> None:
 class SimConfig:
     """The simulation batch."""
 
-    num_envs: int = option(64, "simulations in the batch", ge=1)
+    num_envs: int = option(16, "simulations in the batch", ge=1)
     threads: int = option(2, "threads stepping them (MuJoCo releases the GIL)", ge=1)
     seed: int = option(0, "env i draws its terrains from seed + i", ge=0)
 

@@ -11,7 +11,7 @@
 # runs (their final step alone): about 3 h 10 min on 2 cores (walk's 12 searches took 63 min, stair's 15 final steps
 # 35 min). coevo study compare
 name: compare
-base: default
+base: ppo              # PPO, the learner these runs were made with (the shipped sde controller, its fine-tuning)
 set:
   sim.threads: 1
   train.learn_threads: 1

@@ -7,7 +7,7 @@
 # 6 start runs: 8-9 hours on 2 cores (walk's 12 took 3 h 45 min with one fine-tuning per final body).
 # coevo study compare_random_starts
 name: compare_random_starts
-base: random_starts
+base: ppo+random_starts  # PPO, the learner these runs were made with, from random starts
 set:
   sim.threads: 1
   train.learn_threads: 1

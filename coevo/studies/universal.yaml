@@ -6,7 +6,7 @@
 # 15 sweeps of 300 k env steps (+ the finals): about 2.5 hours on 2 cores. coevo study universal
 # The references: coevo final sde (its own design) and coevo final unmodified with the same --set and budget.
 name: universal
-base: default
+base: ppo              # PPO, the learner these runs were made with (the shipped sde controller, its fine-tuning)
 set:
   sim.threads: 1
   train.learn_threads: 1

@@ -1,4 +1,5 @@
 # Ablation: fixed_lr.yaml with the beta action distribution.
+base: ppo  # PPO's ablation (coevo/configs/ppo.yaml), measured when PPO was the default learner
 design: {space: fixed}
 sim: {threads: 1}
 train:

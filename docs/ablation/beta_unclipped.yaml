@@ -1,4 +1,5 @@
 # Ablation: the default (unclipped_value.yaml) with Beta excitations sampled inside [0, 1].
+base: ppo  # PPO's ablation (coevo/configs/ppo.yaml), measured when PPO was the default learner
 design: {space: fixed}
 sim: {threads: 1}
 train:

@@ -1,4 +1,5 @@
 # Ablation: unclipped_value.yaml with the correlated noise (the default chosen before unclipped_value was measured).
+base: ppo  # PPO's ablation (coevo/configs/ppo.yaml), measured when PPO was the default learner
 design: {space: fixed}
 sim: {threads: 1}
 train:

@@ -1,4 +1,5 @@
 # Ablation: legacy settings (coevo/configs/legacy.yaml) with one lever, the fixed learning rate 3e-4.
+base: ppo  # PPO's ablation (coevo/configs/ppo.yaml), measured when PPO was the default learner
 design: {space: fixed}
 sim: {threads: 1}
 train:

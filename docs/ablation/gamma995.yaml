@@ -1,4 +1,5 @@
 # Ablation: the default (unclipped_value.yaml) with a longer horizon (train.ppo.gamma: 0.995, ~200 steps).
+base: ppo  # PPO's ablation (coevo/configs/ppo.yaml), measured when PPO was the default learner
 design: {space: fixed}
 sim: {threads: 1}
 train:

@@ -1,4 +1,5 @@
 # Ablation: the training settings before the levers (coevo/configs/legacy.yaml), fixed body, one sim thread.
+base: ppo  # PPO's ablation (coevo/configs/ppo.yaml), measured when PPO was the default learner
 design: {space: fixed}
 sim: {threads: 1}
 train:

@@ -1,4 +1,5 @@
 # Ablation: the default (unclipped_value.yaml) starting from less noise (train.network.init_noise_std: 0.25).
+base: ppo  # PPO's ablation (coevo/configs/ppo.yaml), measured when PPO was the default learner
 design: {space: fixed}
 sim: {threads: 1}
 train:

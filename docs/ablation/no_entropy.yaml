@@ -1,4 +1,5 @@
 # Ablation: the default (unclipped_value.yaml) with no entropy bonus (train.ppo.entropy_coef: 0).
+base: ppo  # PPO's ablation (coevo/configs/ppo.yaml), measured when PPO was the default learner
 design: {space: fixed}
 sim: {threads: 1}
 train:

@@ -1,4 +1,5 @@
 # Ablation: no entropy bonus and a longer horizon together (no_entropy.yaml + gamma995.yaml).
+base: ppo  # PPO's ablation (coevo/configs/ppo.yaml), measured when PPO was the default learner
 design: {space: fixed}
 sim: {threads: 1}
 train:

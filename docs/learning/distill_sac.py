@@ -17,7 +17,7 @@ policy into coevo's own checkpoint format (DAgger, Ross et al. 2011):
 The checkpoint is ``--base``'s (made by ``coevo train`` with the same config, one iteration) with the distilled
 actor, the fitted critic and a fresh optimiser state; it evaluates every round with ``coevo eval``'s evaluation.
 
-    coevo train --config fixed --set train.network.distribution=sigmoid --set train.network.activation=relu \\
+    coevo train --config ppo+fixed --set train.network.distribution=sigmoid --set train.network.activation=relu \\
         --set train.iterations=1 --set sim.num_envs=16 --set train.network.init_noise_std=0.1 --out results/distill/base
     python docs/learning/distill_sac.py --sac results/sac/fixed-s0 --base results/distill/base/model_0.pt \\
         --out results/distill/fixed-s0

@@ -3,7 +3,7 @@
 # body), scored on 64 held-out starts. Same base, settings, budgets and seeds.
 # coevo study docs/report/compare-random-starts-mean/study-stair-direct-mean.yaml --local --out results/study-compare-rs-stair-direct-mean
 name: compare_random_starts_stair_direct_mean
-base: random_starts
+base: ppo+random_starts  # PPO, the learner these runs were made with, from random starts
 set:
   sim.threads: 1
   train.learn_threads: 1

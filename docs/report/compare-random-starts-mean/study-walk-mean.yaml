@@ -3,7 +3,7 @@
 # (final.body: mean; the default is the best body), scored on 64 held-out starts. Same base, settings, budgets, seeds.
 # coevo study docs/report/compare-random-starts-mean/study-walk-mean.yaml --local --out results/study-compare-rs-mean
 name: compare_random_starts_walk_mean
-base: random_starts
+base: ppo+random_starts  # PPO, the learner these runs were made with, from random starts
 set:
   sim.threads: 1
   train.learn_threads: 1

@@ -2,7 +2,7 @@
 # their machine before they finished). The same base, settings, final step and seeds; 3 sweeps, ~1 M env steps, 21 min.
 # coevo study docs/report/compare-random-starts-stair/study-stair-fixed.yaml --local --out results/study-compare-rs-stair-fixed
 name: compare_random_starts_stair_fixed
-base: random_starts
+base: ppo+random_starts  # PPO, the learner these runs were made with, from random starts
 set:
   sim.threads: 1
   train.learn_threads: 1

@@ -6,7 +6,7 @@
 # 24 runs, 7.2 M env steps (+ the finals, ~40 k env steps each): 7-8 hours on 2 cores (walk's 12 took 3 h 45 min).
 # coevo study compare_random_starts
 name: compare_random_starts_stair
-base: random_starts
+base: ppo+random_starts  # PPO, the learner these runs were made with, from random starts
 set:
   sim.threads: 1
   train.learn_threads: 1

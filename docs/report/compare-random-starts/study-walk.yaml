@@ -7,7 +7,7 @@
 # then (the shipped file now says 64; the README's 64-episode finals are `coevo final` reruns of these runs).
 # 12 runs, 3.6 M env steps (+ the finals): 3 h 45 min here, in two sittings.
 name: compare_random_starts_walk
-base: random_starts
+base: ppo+random_starts  # PPO, the learner these runs were made with, from random starts
 set:
   sim.threads: 1
   train.learn_threads: 1

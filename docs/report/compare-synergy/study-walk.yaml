@@ -4,7 +4,7 @@
 # It first ran with one fine-tuning per final body (finetunes: 1, no start grid); run again into the same root with
 # this file, every run's final step was redone alone (the earlier finals kept in results/study-compare-syn/_finals-1/).
 name: compare
-base: default
+base: ppo              # PPO, the learner these runs were made with (the shipped sde controller, its fine-tuning)
 set:
   sim.threads: 1
   train.learn_threads: 1
