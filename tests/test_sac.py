@@ -223,7 +223,9 @@ def test_a_sac_config_is_checked_before_any_work():
         load("sac", ["train.sac.batch_size=0"])
 
 
-def test_a_sweep_scores_bodies_with_a_sac_controller_as_it_is_and_refuses_to_fine_tune_it(small_basis_file, tmp_path):
+def test_a_sweep_scores_bodies_with_a_sac_controller_as_it_is_and_refuses_to_fine_tune_it(
+    small_basis_file, tmp_path, monkeypatch
+):
     from coevo.results import load as load_table
     from coevo.search.driver import sweep
 
@@ -248,6 +250,14 @@ def test_a_sweep_scores_bodies_with_a_sac_controller_as_it_is_and_refuses_to_fin
     assert row["finetune_iterations"] == 0 and np.isfinite(row["return_mean"])
     with pytest.raises(ConfigError, match="--iterations 2: the start controller .* is SAC's"):
         final(load("sac", short), "start", tmp_path / "fin", 2, episodes=1, controller=str(tmp_path / "sac"))
+    # Shipped, a SAC run is the controller its config's sweep picks by default, and PPO's config does not fit it.
+    from coevo.rl import shipped
+
+    folder = shipped.ship(tmp_path / "sac", "sde", into=tmp_path / "models")
+    monkeypatch.setattr(shipped, "shipped_controllers", lambda: {"sde": folder})
+    cfg, ppo = load("sac", base), load("ppo", base)
+    assert shipped.fitting_controller(run_meta(cfg, design_space(cfg))) == folder
+    assert shipped.fitting_controller(run_meta(ppo, design_space(ppo))) is None
 
 
 def test_bench_train_measures_sacs_loop_against_sac_over_myosuites_envs_in_a_loop(small_basis_file):
