@@ -398,12 +398,14 @@ def cmd_render(args: argparse.Namespace) -> None:
         raise ConfigError("--design policy picks a body per episode: coevo eval takes it, render needs one body")
     terrain = terrain or ctl.cfg.terrain
     out = args.out or str(Path(ctl.path).parent / f"render-{terrain}-seed{args.seed}.mp4")
-    result = render(ctl, triads, terrain, out, args.seconds, args.fps, args.width, args.height, args.seed, args.policy)
+    result = render(ctl, triads, terrain, out, args.seconds, args.fps, args.width, args.height, args.seed, args.policy,
+                    args.frames)  # fmt: skip
     result.update(checkpoint=ctl.path, design=source, terrain=terrain, policy=args.policy)
     gait = "  ".join(f"{k} {v:.3g}" for k, v in result["gait"].items())
+    shown = f"{result['fps']:.1f} fps" if "video" in result else "side by side"
     text = (
-        f"{result['video']}: {result['frames']} frames of {result['width']}x{result['height']} at "
-        f"{result['fps']:.1f} fps, {result['seconds']:.2f} s ({result['end']}), {source} on {terrain}\ngait: {gait}"
+        f"{result.get('video') or result['image']}: {result['frames']} frames of {result['width']}x{result['height']}"
+        f" {shown}, {result['seconds']:.2f} s ({result['end']}), {source} on {terrain}\ngait: {gait}"
     )
     _emit(args, result, text)  # fmt: skip
 
@@ -680,7 +682,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="how the controller acts: its mean, or the excitation its noise applies on average",
     )
     p.add_argument("--seed", type=int, default=0, help="the env's seed (its terrain)")
-    p.add_argument("--out", help="video file, .mp4 or .gif (default: <run>/render-<terrain>-seed<seed>.mp4)")
+    p.add_argument("--out", help="video file, .mp4 or .gif (default: <run>/render-<terrain>-seed<seed>.mp4); a .jpg or "
+                   ".png one is a still: --frames frames side by side")  # fmt: skip
+    p.add_argument("--frames", type=int, default=8, help="frames of a still (.jpg/.png --out), evenly over the rollout")
     _common(p, config=False)
 
     p = add("eval", cmd_eval, "deterministic evaluation of a trained controller on a body")

@@ -601,8 +601,8 @@ def test_a_linear_learning_rate_falls_over_the_run_and_a_resumed_run_keeps_it(tm
 
 @pytest.mark.parametrize(
     ("name", "method"),
-    [("sde", "sde"), ("fixed", "fixed"), ("sde-gaussian", "sde"), ("fixed-gaussian", "fixed"), ("sde-sac", "sde"),
-     ("fixed-sac", "fixed")],
+    [("sde", "sde"), ("sde-ppo", "sde"), ("fixed", "fixed"), ("sde-gaussian", "sde"), ("fixed-gaussian", "fixed"),
+     ("sde-sac", "sde"), ("fixed-sac", "fixed")],
 )  # fmt: skip
 def test_shipped_controllers_load_by_name_with_their_own_basis(name, method, capsys, tmp_path, monkeypatch):
     from coevo.rl.shipped import manifest, shipped_controllers
@@ -612,8 +612,9 @@ def test_shipped_controllers_load_by_name_with_their_own_basis(name, method, cap
 
     assert name in shipped_controllers()
     controller = load_controller(name)
-    if name == method:  # made with PPO's default networks, so a sweep of the ppo layer fine-tunes it
-        assert controller.cfg.train.network == load("ppo" if method == "sde" else f"ppo+{method}").train.network
+    made_by = {"sde": "default", "sde-ppo": "ppo", "fixed": "ppo+fixed"}  # the config whose sweep picks it
+    if name in made_by:
+        assert controller.cfg.train.network == load(made_by[name]).train.network
     elif name.endswith("-sac"):  # SAC's policy distilled into coevo's actor: its excitation mapping and layers
         assert (controller.cfg.train.network.distribution, controller.cfg.train.network.activation) == (
             "sigmoid",
@@ -660,23 +661,23 @@ def test_a_final_from_a_shipped_controller_records_it_by_name(tmp_path):
 
 
 def test_a_final_of_the_start_controllers_own_body_is_the_start_body_not_a_design_policy(tmp_path):
-    """``coevo final sde --controller sde`` is the no-search reference; another controller on that body is not."""
+    """``coevo final sde-ppo --controller sde-ppo`` is the no-search reference; another controller on it is not."""
     from coevo.analysis.comparison import with_entrants
 
     tiny = ["--iterations", "1", "--episodes", "1", "--set", "sweep.worker_envs=2", "--set", "train.steps_per_env=8",
             "--set", "task.max_episode_steps=20", "--out", str(tmp_path / "f"), "--config", "ppo"]  # fmt: skip
-    assert main(["final", "sde", "--controller", "sde", *tiny]) == 0
+    assert main(["final", "sde-ppo", "--controller", "sde-ppo", *tiny]) == 0
     # `start` names the same body through the start controller, whichever it is: the same row, to the digit.
-    assert main(["final", "start", "--controller", "sde", "--label", "by-name", *tiny]) == 0
+    assert main(["final", "start", "--controller", "sde-ppo", "--label", "by-name", *tiny]) == 0
     # The same body fine-tuned from another start controller: a design policy's body, not the start's own.
     gaussian = ["--set", "train.network.distribution=gaussian", "--set", "train.design_policy.distribution=clipped"]
-    assert main(["final", "sde", "--controller", "sde-gaussian", "--seed", "1", *tiny, *gaussian]) == 0
+    assert main(["final", "sde-ppo", "--controller", "sde-gaussian", "--seed", "1", *tiny, *gaussian]) == 0
     rows = with_entrants(store.load(tmp_path / "f", "finals"))
     named, finals = rows[rows.entrant == "by-name"].iloc[0], rows[rows.entrant != "by-name"].sort_values("seed")
     assert finals.kind.tolist() == ["start", "train"] and finals.entrant.tolist() == ["start-sde", "train-sde"]
     assert finals.entrant_name.tolist() == ["start body", "design policy"]
     own = finals.iloc[0]
-    assert (named.kind, named.source, named.entrant_name) == ("start", "sde", "start body")
+    assert (named.kind, named.source, named.entrant_name) == ("start", "sde-ppo", "start body")
     assert named.z.tolist() == own.z.tolist()
     assert (named.return_before, named.return_mean) == (own.return_before, own.return_mean)
     # The shipped fixed controller's own body is a reference of its own, not more seeds of sde's start body.
@@ -689,7 +690,7 @@ def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():
     from coevo.rl.shipped import fitting_controller, shipped_controllers
     from coevo.rl.train import design_space, run_meta
 
-    sde = shipped_controllers()["sde"]
+    sde = shipped_controllers()["sde-ppo"]
     cfg = load("ppo", [f"design.basis={sde / 'basis.npz'}"])
     assert fitting_controller(run_meta(cfg, design_space(cfg))) == sde
     fixed = load("ppo+fixed")
@@ -703,6 +704,10 @@ def test_a_sweep_fine_tunes_the_shipped_controller_that_fits_its_config():
     assert fitting_controller(run_meta(walking, design_space(walking))) == shipped_controllers()["sde-sac"]
     direct = load("ppo+direct")
     assert fitting_controller(run_meta(direct, design_space(direct))) is None  # no direct controller shipped
+    # The default (SAC) gets SAC's own sde; its fixed body has no SAC controller shipped yet (PPO's does not fit).
+    default = load("default", [f"design.basis={sde / 'basis.npz'}"])
+    assert fitting_controller(run_meta(default, design_space(default))) == shipped_controllers()["sde"]
+    assert fitting_controller(run_meta(load("fixed"), design_space(load("fixed")))) is None
 
 
 def test_a_basis_rebuilt_on_another_cpu_is_named_as_why_the_shipped_controller_does_not_fit(tmp_path):
@@ -710,9 +715,9 @@ def test_a_basis_rebuilt_on_another_cpu_is_named_as_why_the_shipped_controller_d
     from coevo.rl.shipped import misfit, shipped_controllers
     from coevo.rl.train import design_space, run_meta
 
-    sde = shipped_controllers()["sde"]
+    sde = shipped_controllers()["sde-ppo"]
     cfg = load("ppo", [f"design.basis={sde / 'basis.npz'}"])
-    assert misfit(run_meta(cfg, design_space(cfg))) is None  # the shipped basis: sde fits
+    assert misfit(run_meta(cfg, design_space(cfg))) is None  # the shipped basis: sde-ppo fits
     # The same basis but for the last bits of its vectors, as `coevo basis` gives it on another CPU.
     basis = SpectralBasis.load(sde / "basis.npz")
     basis.vectors[:, -1] = np.nextafter(basis.vectors[:, -1], 2.0)

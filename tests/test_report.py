@@ -130,6 +130,18 @@ def test_render_writes_a_video_of_the_expected_frames_and_size(runs, tmp_path):
     assert result["frames"] == 8 if result["end"] == "time up" else 1 <= result["frames"] <= 8
     assert result["fps"] == pytest.approx(20) and np.std(frames[0]) > 1
     assert set(result["gait"]) >= {"speed", "step_frequency", "symmetry"}
+    # A .jpg name is a still of the same rollout: --frames frames side by side (fewer only if it fell first).
+    still = tmp_path / "walk.jpg"
+    base = [*cmd[: cmd.index("--out")], "--policy", "expected"]
+    done = subprocess.run([*base, "--out", str(still), "--frames", "3", "--json"], env=_env(),
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    shown = json.loads(done.stdout)
+    assert shown["image"] == str(still) and 1 <= shown["frames"] <= 3 and shown["gait"] == result["gait"]
+    assert _image(still).shape == (120, 160 * shown["frames"], 3)
+    bad = subprocess.run([*base, "--out", str(tmp_path / "walk.tiff")], env=_env(),
+                         capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert bad.returncode == 2 and ".jpg or .png" in bad.stderr and not (tmp_path / "walk.tiff").exists()
 
 
 def test_a_report_embeds_frames_of_each_runs_best_design(runs, tmp_path):

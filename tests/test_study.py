@@ -95,7 +95,7 @@ def test_the_shipped_studies_are_valid():
     assert [r.run_id for r in compare.runs if r.kind == "start"] == [f"start-{t}-seed{s}" for t in ("walk", "stair")
                                                                      for s in range(3)]  # fmt: skip
     assert len({r.budget for r in compare.runs if r.kind == "sweep"} | {300_000}) == 1
-    assert {r.cfg.train.init for r in compare.runs if r.kind == "train"} == {"sde"}
+    assert {r.cfg.train.init for r in compare.runs if r.kind == "train"} == {"sde-ppo"}
     assert {r.cfg.design.space for r in compare.runs if r.kind == "sweep"} == {"spectral", "direct", "fixed"}
     # The same comparison from MyoSuite's random starts: the same runs, every one on the random_starts keys.
     rs = load_study("compare_random_starts")
@@ -115,7 +115,7 @@ def test_the_shipped_studies_are_valid():
     assert len(universal.runs) == 15 and {r.budget for r in universal.runs} == {300_000}
     assert {r.cfg.terrain for r in universal.runs} == {"walk", "rough", "hilly", "stair", universal.final.terrain}
     assert universal.final.terrain == "walk:0.25+rough:0.25+hilly:0.25+stair:0.25"
-    assert {r.cfg.sweep.controller for r in universal.runs} == {"sde"} and universal.final.controller == "sde"
+    assert {r.cfg.sweep.controller for r in universal.runs} == {"sde-ppo"} and universal.final.controller == "sde-ppo"
 
 
 @pytest.mark.parametrize(

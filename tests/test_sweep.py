@@ -432,7 +432,7 @@ def test_the_walking_config_sweeps_the_walking_controller_scored_by_its_sampled_
     short = ["sim.threads=1", "task.max_episode_steps=30", "sweep.generations=1", "sweep.population=3",
              "sweep.workers=1", "sweep.eval_episodes=2", "sweep.update=checked", f"design.basis={basis}"]  # fmt: skip
     result = sweep(load("walking", short), tmp_path / "w", stream=sys.stderr)
-    assert "fine-tuning the shipped sde-sac controller" in capsys.readouterr().err
+    assert "scoring every body with the shipped sde-sac controller" in capsys.readouterr().err
     assert result["controller"] == str(shipped_controllers()["sde-sac"] / "model_0.pt")
     c, g = load_table(tmp_path / "w", "candidates"), load_table(tmp_path / "w", "generations")
     assert c.fitness.tolist() == c.return_before.tolist() and g.accepted.tolist() == [True]
@@ -510,7 +510,7 @@ def test_a_candidate_is_evaluated_once_where_every_episode_is_the_same():
     # Why one is enough on walk and stair: a deterministic policy runs the same episode whatever the seed. (A batch's
     # rows may still part by the rounding of batched matrix products, README "A deterministic episode is not one
     # number", so the seeds are compared at equal batch sizes.)
-    ctl = load_controller("sde")
+    ctl = load_controller("sde-ppo")
     triads = ctl.space.decode(ctl.default_z()).triads
     for terrain, policy in (("walk", "mean"), ("stair", "mean"), ("walk", "expected")):
         for episodes in (1, 3):
@@ -624,7 +624,7 @@ def test_a_bad_replay_is_a_one_line_error(tmp_path, capsys, args, message):
     folder.mkdir()
     if args:  # a folder that reads as a sweep's: the bad argument is refused before it is read
         (folder / "config.yaml").write_text("{}\n")
-    assert main(["replay", str(folder), "--controller", "sde", *args]) == 2
+    assert main(["replay", str(folder), "--controller", "sde-ppo", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
 

@@ -641,7 +641,7 @@ def test_a_design_policy_made_from_one_start_continues_from_random_starts(tmp_pa
     from coevo.rl.shipped import shipped_controllers
 
     cfg = load("ppo", ["sim.num_envs=8", "sim.threads=1", "task.max_episode_steps=10", "train.steps_per_env=8",
-                           "train.iterations=3", "train.init=sde",
+                           "train.iterations=3", "train.init=sde-ppo",
                            "train.design_policy.min_episodes=1", "task.random_start=true",
                            f"design.basis={shipped_controllers()['sde'] / 'basis.npz'}"])  # fmt: skip
     train(cfg, tmp_path / "s")

@@ -24,6 +24,7 @@ from coevo.sim.gait import GaitProbe, GaitTrace, gait_metrics
 from coevo.sim.vecenv import MyoLegVecEnv, SimConfig
 
 GL_BACKENDS = ("egl", "osmesa", "glfw", "glx")
+STILLS = (".jpg", ".png")  # render --out names that are a strip of frames, not a video
 
 
 class RenderError(InputError):
@@ -120,16 +121,24 @@ def render(
     height: int = 480,
     seed: int = 0,
     policy: EvalPolicy = "mean",
+    strip_frames: int = 8,
 ) -> dict[str, Any]:
     """Write the rollout's video to ``out``: MP4 through imageio-ffmpeg (GIF for a ``.gif`` name or without it).
 
-    Returns its frame count, rate, size, how it ended and the rollout's gait metrics.
+    A ``.jpg`` or ``.png`` name is a still instead: ``strip_frames`` frames evenly over the rollout, side by side
+    (:func:`strip`). Returns its frame count, rate, size, how it ended and the rollout's gait metrics.
     """
     import imageio.v2 as imageio
 
     out = Path(out)
-    if out.suffix not in (".mp4", ".gif"):
-        raise InputError(f"render --out {out}: name a .mp4 or .gif file")
+    if out.suffix not in (".mp4", ".gif", *STILLS):
+        raise InputError(f"render --out {out}: name a .mp4 or .gif file (a video), or a .jpg or .png one (a still)")
+    if out.suffix in STILLS:
+        if strip_frames < 1:
+            raise InputError(f"render --frames must be >= 1, got {strip_frames}")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        still = strip(controller, triads, terrain, out, seconds, strip_frames, width, height, seed, policy)
+        return {**still, "image": str(out)}  # a path as a video's is: text, as --json writes it
     try:
         import imageio_ffmpeg  # noqa: F401
     except ImportError:
@@ -165,19 +174,21 @@ def strip(
     width: int = 320,
     height: int = 240,
     seed: int = 0,
+    policy: EvalPolicy = "mean",
 ) -> dict[str, Any]:
     """``n`` frames evenly over the rollout's first ``seconds``, side by side in one image at ``out``.
 
-    Returns :func:`frames`' summary of the rollout with the image's path (``image``). A ``.jpg`` name gives JPEG,
-    which for these photographs is a tenth of PNG's size.
+    Returns :func:`frames`' summary of the rollout with the image's path (``image``) and the frames it shows
+    (``frames``: fewer than ``n`` where the rollout ends sooner). A ``.jpg`` name gives JPEG, which for these
+    photographs is a tenth of PNG's size.
     """
     import matplotlib.image
 
     summary: dict[str, Any] = {}
-    images = list(frames(controller, triads, terrain, seconds, 10.0, width, height, seed, summary))
+    images = list(frames(controller, triads, terrain, seconds, 10.0, width, height, seed, summary, policy))
     images = [images[i] for i in np.unique(np.linspace(0, len(images) - 1, n).round().astype(int))]
     matplotlib.image.imsave(out, np.concatenate(images, axis=1), pil_kwargs={"quality": 85})
-    return {"image": Path(out), **summary}
+    return {**summary, "image": Path(out), "frames": len(images)}
 
 
 def run_render_bench(seconds: float = 2.0, width: int = 640, height: int = 480) -> tuple[dict[str, Any], str]:

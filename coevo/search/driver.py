@@ -81,7 +81,8 @@ def _controller(
         if shipped is not None:
             path = str(shipped)
             if stream:
-                stream.write(f"sweep: fine-tuning the shipped {shipped.name} controller ({shipped})\n")
+                verb = "fine-tuning" if sw.finetune_iterations else "scoring every body with"
+                stream.write(f"sweep: {verb} the shipped {shipped.name} controller ({shipped})\n")
         elif stream and (reason := misfit(expected)):
             stream.write(f"sweep: no shipped controller fits: {reason}\n")
     if path is None and sw.pretrain_iterations:

@@ -1,5 +1,5 @@
 # Do the design searches find better bodies, at equal budgets? Four entrants, each given the same env steps from the
-# same walking controller (the shipped sde one, 3 M env steps of SDE on walk), on walk and stair, 3 seeds:
+# same walking controller (the shipped sde-ppo one, 3 M env steps of SDE on walk), on walk and stair, 3 seeds:
 #   sde-*        SDE's design policy: coevo train continues that controller and its design policy (train.init)
 #   cma-sde-*    CMA-ES over the spectral latent (coevo sweep, starting at the design policy's mean body)
 #   cma-direct-* CMA-ES over the 240 per-muscle parameters (starting at the same body, encoded exactly)
@@ -11,17 +11,17 @@
 # runs (their final step alone): about 3 h 10 min on 2 cores (walk's 12 searches took 63 min, stair's 15 final steps
 # 35 min). coevo study compare
 name: compare
-base: ppo              # PPO, the learner these runs were made with (the shipped sde controller, its fine-tuning)
+base: ppo              # PPO, the learner these runs were made with (the shipped sde-ppo controller, its fine-tuning)
 set:
   sim.threads: 1
   train.learn_threads: 1
   train.checkpoint_every: 25
-  sweep.controller: sde
+  sweep.controller: sde-ppo
 attempts: 2
 final:
   iterations: 30
   episodes: 8
-  controller: sde
+  controller: sde-ppo
   finetunes: 4  # one fine-tuning of a body is a draw with an sd of ~220-350 on walk (README: The comparison)
 grids:
   - name: sde
@@ -32,7 +32,7 @@ grids:
       terrain: [walk, stair]
       train.seed: [0, 1, 2]
     set:
-      train.init: sde  # SDE continues the start controller and its design policy
+      train.init: sde-ppo  # SDE continues the start controller and its design policy
   - name: cma
     kind: sweep
     prefix: cma-

@@ -12,12 +12,12 @@ set:
   sim.threads: 1
   train.learn_threads: 1
   train.checkpoint_every: 25
-  sweep.controller: sde
+  sweep.controller: sde-ppo
 attempts: 2
 final:
   iterations: 30
   episodes: 64  # 8 leave a noise of ~200 in a final body's return (README: From random starts)
-  controller: sde
+  controller: sde-ppo
   finetunes: 4  # one fine-tuning of a body is a draw with an sd of ~220-350 on walk (README: The comparison)
 grids:
   - name: sde
@@ -28,7 +28,7 @@ grids:
       terrain: [walk, stair]
       train.seed: [0, 1, 2]
     set:
-      train.init: sde  # SDE continues the start controller and its design policy
+      train.init: sde-ppo  # SDE continues the start controller and its design policy
   - name: cma
     kind: sweep
     prefix: cma-

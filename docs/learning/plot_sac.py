@@ -1,12 +1,13 @@
-"""The SAC reference runs' learning curves beside coevo's PPO marks: ``docs/learning/sac.png``.
+"""SAC's learning curves beside coevo's PPO marks: ``docs/learning/sac.png`` (fixed), ``sac_sde.png`` (SDE).
 
-    python docs/learning/plot_sac.py
+    python docs/learning/plot_sac.py                        # the fixed body: the reference runs and coevo's SAC
+    python docs/learning/plot_sac.py --figure sde           # SDE: coevo's SAC, seeds 0 and 1
     python docs/learning/plot_sac.py --coevo results/sac-coevo/fixed-s0 sac-coevo-fixed-s0   # keep a coevo run's rows
 
 Reads the progress rows kept in ``docs/learning/sac-*/progress.csv`` (written by ``sac_reference.py``, or by
 ``--coevo`` from a ``coevo train`` run's training table: R over the last 150 k env steps every 10 k, as the
-reference script's rows). PPO's marks are the README's table "Learning on walk with synergies" (fixed body, seed 0),
-not rerun here.
+reference script's rows). PPO's marks are the README's table "Learning on walk with synergies" (seed 0, and seed 1
+for SDE), not rerun here.
 """
 
 from __future__ import annotations
@@ -22,16 +23,35 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 HERE = Path(__file__).parent
-RUNS = {
-    "sac-fixed-s0": "SB3 SAC on coevo's env (MyoSuite 3's walk)",
-    "sac-fixed-s1": "SB3 SAC on coevo's env, seed 1",
-    "sac-myosuite28-s0": "SB3 SAC on MyoSuite 2.8's own myoLegWalk-v0",
-    "sac-coevo-fixed-s0": "coevo's own SAC (coevo train --config sac), coevo's env",
-}
-# R over the last 150 k env steps at 0.5 M ... 3 M, from the README (fixed body, seed 0).
-PPO = {  # label: (marks, marker, colour)
-    "coevo PPO, fixed, synergies (the default)": ([633, 946, 1127, 1394, 1671, 1820], "o", "black"),
-    "coevo PPO, fixed, Gaussian per muscle (SAC's action space)": ([527, 847, 942, 985, 1038, 1054], "s", "grey"),
+# Per figure: the kept runs (folder: label), PPO's marks (label: (R at MARKS, marker, colour)), the title, the file.
+# PPO's marks are R over the last 150 k env steps at 0.5 M ... 3 M, from the README.
+FIGURES = {
+    "fixed": (
+        {
+            "sac-fixed-s0": "SB3 SAC on coevo's env (MyoSuite 3's walk)",
+            "sac-fixed-s1": "SB3 SAC on coevo's env, seed 1",
+            "sac-myosuite28-s0": "SB3 SAC on MyoSuite 2.8's own myoLegWalk-v0",
+            "sac-coevo-fixed-s0": "coevo's own SAC (coevo train --config sac), coevo's env",
+        },
+        {
+            "coevo PPO, fixed, synergies": ([633, 946, 1127, 1394, 1671, 1820], "o", "black"),
+            "coevo PPO, fixed, Gaussian per muscle": ([527, 847, 942, 985, 1038, 1054], "s", "grey"),
+        },
+        "walk, fixed body: SAC (one run each) against coevo's PPO (seed 0)",
+        "sac.png",
+    ),
+    "sde": (
+        {
+            "sac-coevo-sde-s0": "coevo's SAC (the default), sde, seed 0",
+            "sac-coevo-sde-s1": "coevo's SAC (the default), sde, seed 1",
+        },
+        {
+            "coevo PPO (--config ppo), sde, seed 0": ([638, 994, 1181, 1533, 1747, 1811], "o", "black"),
+            "coevo PPO (--config ppo), sde, seed 1": ([493, 702, 818, 910, 1088, 1308], "s", "grey"),
+        },
+        "walk, SDE co-design: coevo's SAC against coevo's PPO",
+        "sac_sde.png",
+    ),
 }
 MARKS = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
 
@@ -57,32 +77,34 @@ def coevo_progress(run: Path, every: int = 10_000, width: int = 150_000) -> pd.D
 
 
 def main() -> None:
-    """Draw every kept SAC run's R(150 k) against env steps, and PPO's marks as points."""
+    """Draw the figure's kept SAC runs' R(150 k) against env steps, and PPO's marks as points."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--coevo", nargs=2, metavar=("RUN", "NAME"), help="keep a coevo train run's progress rows")
+    parser.add_argument("--figure", choices=sorted(FIGURES), default="fixed", help="which body's runs (default: fixed)")
     args = parser.parse_args()
     if args.coevo:
         folder = HERE / args.coevo[1]
         folder.mkdir(exist_ok=True)
         coevo_progress(Path(args.coevo[0])).to_csv(folder / "progress.csv", index=False)
+    runs, ppo, title, out = FIGURES[args.figure]
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
-    for name, label in RUNS.items():
+    for name, label in runs.items():
         path = HERE / name / "progress.csv"
         if path.exists():
             rows = pd.read_csv(path)
             ax.plot(rows["env_steps"] / 1e6, rows["R_150k"], label=label)
-    for label, (values, marker, colour) in PPO.items():
+    for label, (values, marker, colour) in ppo.items():
         ax.plot(MARKS, values, marker=marker, linestyle=":", color=colour, label=label)
     ax.axhline(4000, color="tab:red", linewidth=0.8, linestyle="--", label="issue 13's target: 4,000 at 3 M")
     ax.axvline(3.0, color="tab:red", linewidth=0.8, linestyle=":")
     ax.set_xlabel("env steps (M)")
     ax.set_ylabel("training return, last 150 k env steps")
-    ax.set_title("walk, fixed body: SAC (one run each) against coevo's PPO (seed 0)")
+    ax.set_title(title)
     ax.set_xlim(0, None)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
-    fig.savefig(HERE / "sac.png", dpi=110)
+    fig.savefig(HERE / out, dpi=110)
 
 
 if __name__ == "__main__":

@@ -4,17 +4,17 @@
 # It first ran with one fine-tuning per final body (finetunes: 1, no start grid); run again into the same root with
 # this file, every run's final step was redone alone (the earlier finals kept in results/study-compare-syn-stair/_finals-1/).
 name: compare
-base: ppo              # PPO, the learner these runs were made with (the shipped sde controller, its fine-tuning)
+base: ppo              # PPO, the learner these runs were made with (the shipped sde-ppo controller, its fine-tuning)
 set:
   sim.threads: 1
   train.learn_threads: 1
   train.checkpoint_every: 25
-  sweep.controller: sde
+  sweep.controller: sde-ppo
 attempts: 2
 final:
   iterations: 30
   episodes: 8
-  controller: sde
+  controller: sde-ppo
   finetunes: 4  # each final body fine-tuned 4 times (seeds S, S + 10,000, ...): the row is their mean
 grids:
   - name: sde
@@ -25,7 +25,7 @@ grids:
       terrain: [stair]
       train.seed: [0, 1, 2]
     set:
-      train.init: sde  # SDE continues the start controller and its design policy
+      train.init: sde-ppo  # SDE continues the start controller and its design policy
   - name: cma
     kind: sweep
     prefix: cma-
