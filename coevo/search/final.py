@@ -42,7 +42,7 @@ from coevo.rl.train import (
     with_run_basis,
 )
 from coevo.search.driver import MEAN_DESIGN, STATE, controller_weights, final_seeds, load_state, mean_design
-from coevo.search.worker import CandidateWorker
+from coevo.search.worker import CandidateWorker, fine_tunes_sac
 from coevo.sim.gait import METRICS as GAIT_METRICS
 from coevo.sim.terrain import KINDS as TERRAIN_KINDS
 
@@ -163,10 +163,9 @@ def final(
             raise ConfigError("no start controller: give --controller (a checkpoint, run folder or shipped name)")
         start = str(shipped)
     cfg, weights, start_path = controller_weights(cfg, start)
-    sac = cfg.train.algorithm == "sac"
     if iterations is None:
-        iterations = 0 if sac else FINETUNE_ITERATIONS
-    elif iterations and sac:
+        iterations = 0 if cfg.train.algorithm == "sac" else FINETUNE_ITERATIONS
+    elif fine_tunes_sac(cfg.train.algorithm, iterations):
         raise ConfigError(f"--iterations {iterations}: the start controller {start} is SAC's, and the fine-tuning is "
                           "PPO's: give 0 (the controller as it is) or leave it out")  # fmt: skip
     if entry is None:  # the start controller's own design, named as the start controller is in the row

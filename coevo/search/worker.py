@@ -77,9 +77,14 @@ def load_moments(optimizer: torch.optim.Optimizer, arrays: dict[str, np.ndarray]
 _NOT_MEASURED = {"return_mean": math.nan, "env_steps": 0, "diverged": 0}
 
 
+def fine_tunes_sac(algorithm: str, iterations: int) -> bool:
+    """Whether ``iterations`` of the inner loop's fine-tuning, which is PPO's, would train a SAC controller."""
+    return algorithm == "sac" and iterations > 0
+
+
 def check_finetuning(cfg: ExperimentConfig) -> None:
     """Refuse fine-tuning a SAC controller: the inner loop is PPO's (a SAC controller is evaluated as it is)."""
-    if cfg.train.algorithm == "sac" and cfg.sweep.finetune_iterations:
+    if fine_tunes_sac(cfg.train.algorithm, cfg.sweep.finetune_iterations):
         raise ConfigError(
             f"config key 'sweep.finetune_iterations': the sweep fine-tunes with PPO, and this controller is SAC's "
             f"(train.algorithm sac): set it to 0 to evaluate the controller as it is, got "
