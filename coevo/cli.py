@@ -387,10 +387,12 @@ def cmd_render(args: argparse.Namespace) -> None:
     """An offscreen video of a controller walking with a body, and the gait metrics of that rollout."""
     _offscreen_gl()
     from coevo.rl.evaluate import load_controller
-    from coevo.rl.render import check_gl, render
+    from coevo.rl.render import check_gl, check_output, render
     from coevo.sim.terrain import check_terrain
 
     check_gl()
+    if args.out:
+        check_output(args.out, args.frames)  # before the controller loads
     terrain = check_terrain(args.terrain) if args.terrain else None
     ctl = load_controller(args.checkpoint)
     triads, source, _ = _body(args, ctl)

@@ -110,6 +110,16 @@ def frames(
                            height=height, gait=gait_metrics(trace))  # fmt: skip
 
 
+def check_output(out: str | Path, strip_frames: int = 8) -> Path:
+    """``out`` as :func:`render` writes it: a video (``.mp4``, ``.gif``) or a still of ``strip_frames`` >= 1 frames."""
+    out = Path(out)
+    if out.suffix not in (".mp4", ".gif", *STILLS):
+        raise InputError(f"render --out {out}: name a .mp4 or .gif file (a video), or a .jpg or .png one (a still)")
+    if out.suffix in STILLS and strip_frames < 1:
+        raise InputError(f"render --frames must be >= 1, got {strip_frames}")
+    return out
+
+
 def render(
     controller: Controller,
     triads: np.ndarray,
@@ -130,12 +140,8 @@ def render(
     """
     import imageio.v2 as imageio
 
-    out = Path(out)
-    if out.suffix not in (".mp4", ".gif", *STILLS):
-        raise InputError(f"render --out {out}: name a .mp4 or .gif file (a video), or a .jpg or .png one (a still)")
+    out = check_output(out, strip_frames)
     if out.suffix in STILLS:
-        if strip_frames < 1:
-            raise InputError(f"render --frames must be >= 1, got {strip_frames}")
         out.parent.mkdir(parents=True, exist_ok=True)
         still = strip(controller, triads, terrain, out, seconds, strip_frames, width, height, seed, policy)
         return {**still, "image": str(out)}  # a path as a video's is: text, as --json writes it
