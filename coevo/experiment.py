@@ -350,7 +350,7 @@ class SweepConfig:
         "generation (common random numbers: generation means differ by their controller and bodies only)",
     )
     eval_policy: EvalPolicy = option(
-        "mean",
+        "sampled",
         "what a candidate's evaluation runs: the policy's mean (deterministic); the policy as PPO trains it, its "
         "exploration noise sampled from the generation's seed; or expected, the excitation the noisy policy applies "
         "on average (deterministic)",
@@ -435,10 +435,10 @@ def eval_episodes(cfg: ExperimentConfig) -> int:
     """A sweep candidate's evaluation episodes: ``sweep.eval_episodes``, else as many as the terrain needs.
 
     With a fixed ground and a fixed start (walk; hilly and stair unless ``task.random_terrain_scale``; no
-    ``task.random_start``) the policy's mean runs the same episode whatever the seed: one is exact. Rough draws
-    its ground per reset: 8 episodes bring the spread of the evaluation mean (105 for the shipped sde controller,
-    over 12 seeds) well below the spread of a generation's candidates (~250 on walk); 4 episodes spread 228
-    (README, the inner loop). Random starts and a sampled policy vary per episode too: 8.
+    ``task.random_start``) a deterministic policy (``mean``, ``expected``) runs the same episode whatever the
+    seed: one is exact. Else 8: the default's sampled policy on walk, random starts, rough's ground drawn per reset.
+    For the shipped SAC ``sde`` on walk, 8 sampled episodes bring the noise that can reorder a generation's bodies
+    to ~210, against their spread of ~1,000; 4 leave ~610 (README: Evaluation noise).
     """
     if cfg.sweep.eval_episodes is not None:
         return cfg.sweep.eval_episodes

@@ -112,11 +112,12 @@ def test_shipped_configs_load_and_build_their_design_spaces(small_basis_file, mu
     assert changes("walking") == {"sim.num_envs": 64, "train.steps_per_env": 48, "train.algorithm": "ppo",
                                   "train.init": "sde-sac", "train.network.distribution": "sigmoid",
                                   "train.network.init_noise_std": 0.1, "train.ppo.schedule": "adaptive",
-                                  "sweep.eval_policy": "sampled", "sweep.eval_episodes": 8}  # fmt: skip
+                                  "sweep.eval_episodes": 8}  # fmt: skip
     # ppo states what PPO's learner changes from the default's SAC, and sac repeats the default.
     assert changes("ppo") == {"sim.num_envs": 64, "train.steps_per_env": 48, "train.algorithm": "ppo",
                               "train.network.activation": "elu", "train.network.distribution": "synergy",
-                              "train.network.init_noise_std": 0.5, "sweep.finetune_iterations": 5}  # fmt: skip
+                              "train.network.init_noise_std": 0.5, "sweep.finetune_iterations": 5,
+                              "sweep.eval_policy": "mean"}  # fmt: skip
     assert changes("sac") == {}
     cfg = load("no_symmetry")
     assert cfg.basis.symmetric is False and cfg.design.basis != load().design.basis

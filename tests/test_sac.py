@@ -243,6 +243,7 @@ def test_a_sweep_scores_bodies_with_a_sac_controller_as_it_is_and_refuses_to_fin
     sweep(load("sac", short), tmp_path / "w")  # the default's SAC: scored as it is
     c = load_table(tmp_path / "w", "candidates")
     assert len(c) == 3 and np.isfinite(c.fitness).all() and c.fitness.tolist() == c.return_before.tolist()
+    assert (c.return_std > 0).all()  # its policy sampled (the default's): a body's two episodes differ
     # coevo final scores a SAC start controller as it is too, and refuses to fine-tune it.
     from coevo.search.final import final
 

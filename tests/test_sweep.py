@@ -499,6 +499,7 @@ def test_a_candidate_is_evaluated_once_where_every_episode_is_the_same():
     from coevo.experiment import eval_episodes
     from coevo.rl.evaluate import evaluate, load_controller
 
+    assert eval_episodes(load(overrides=["terrain=walk"])) == 8  # the default: SAC's policy sampled
     assert eval_episodes(load("ppo", ["terrain=walk"])) == 1
     assert eval_episodes(load("ppo", ["terrain=stair"])) == 1
     assert eval_episodes(load("ppo", ["terrain=rough"])) == 8

@@ -140,9 +140,9 @@ sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fin
   finetune_critic_iterations: 2  # critic-only iterations first (the actor frozen)
   finetune_std: learned  # learned | frozen: the exploration noise while fine-tuning
   finetune_kl: null    # KL-bounded step: rsl-rl's adaptive schedule with this desired KL
-  eval_episodes: null   # null: 1 where every episode is the same (walk, hilly, stair), else 8 (rough)
+  eval_episodes: null   # null: 8; 1 where every episode is the same (eval_policy mean on walk, hilly, stair)
   eval_seeds: generation  # generation | fixed: the evaluation's seeds drawn anew each generation, or the same
-  eval_policy: mean    # mean | sampled | expected: what a candidate's evaluation runs
+  eval_policy: sampled # sampled | mean | expected: what a candidate's evaluation runs (README: Evaluation noise)
   update: checked      # frozen | best | mean | weighted | checked (README: the sweep's inner loop)
   check_bodies: null   # checked: the generation's best bodies the incumbent and the best candidate are compared on (null: all)
   check_own_body: true # checked: the best candidate's own body (its fitness, the one it was picked for) counts in the check

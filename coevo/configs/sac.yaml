@@ -3,7 +3,7 @@
 # per step of them, a replay buffer of 1e6, learning rate 3e-4, tau 0.005, the entropy coefficient tuned from 1;
 # actor and critics of 256 x 256 ReLU units; the observations normalised. The policy is a state-dependent Gaussian
 # through tanh and MyoSuite's muscle sigmoid, as SAC acted in the anchors' MyoSuite. A SAC controller is scored in a
-# sweep as it is.
+# sweep as it is, its policy sampled over 8 episodes (README: Evaluation noise).
 sim:
   num_envs: 16
 train:
@@ -15,3 +15,4 @@ train:
     init_noise_std: 1.0
 sweep:
   finetune_iterations: 0
+  eval_policy: sampled
