@@ -93,8 +93,10 @@ def test_local_sweep_writes_every_table_once(default_sweep, small_basis_file, tm
     # controller's own body: kind start), and the unmodified body, each fine-tuned from the same controller for the
     # same budget and evaluated (coevo final).
     finals = tmp_path / "finals"
-    args = ["final", "--out", str(finals), "--controller", str(run / "controller"), "--iterations", "2",
-            "--episodes", "2", *[f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}"]]]  # fmt: skip
+    # PPO's config, as the sweep's: a deterministic evaluation makes a repeated fine-tuning's figure its seed's alone.
+    args = ["final", "--config", "ppo", "--out", str(finals), "--controller", str(run / "controller"),
+            "--iterations", "2", "--episodes", "2",
+            *[f"--set={s}" for s in [*TINY, f"design.basis={small_basis_file}"]]]  # fmt: skip
     for source in (str(run), str(run / "controller"), "unmodified", "unmodified"):  # the last a rerun: replaced
         assert main([*args, source]) == 0
     rows = load_table(finals, "finals").set_index("kind")
