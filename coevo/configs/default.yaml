@@ -125,7 +125,7 @@ train:                 # coevo train: SDE co-design with coevo's SAC (README: Tr
     upright_damping: 50.0      # N m s/rad
 
 sweep:                 # coevo sweep / make sweep: CMA-ES over z, candidates fine-tune a shared controller
-  generations: 40      # unless env_steps is set (~30 min on 2 cores with the pretraining below, estimated)
+  generations: 40      # unless env_steps is set (26 min on 2 cores from the shipped sde, measured: README)
   env_steps: null      # budget over all candidates (fine-tuning and evaluation)
   population: 8
   sigma0: null         # latent units (null: each evolved multiplier moves 0.106 RMS; 0.3 in the spectral default)
