@@ -351,9 +351,9 @@ class SweepConfig:
     )
     eval_policy: EvalPolicy = option(
         "sampled",
-        "what a candidate's evaluation runs: the policy's mean (deterministic); the policy as PPO trains it, its "
-        "exploration noise sampled from the generation's seed; or expected, the excitation the noisy policy applies "
-        "on average (deterministic)",
+        "what a candidate's evaluation runs: sampled, the policy as it was trained, its exploration noise drawn from "
+        "the generation's seed; mean, the policy's mean (deterministic); or expected, the excitation the noisy "
+        "policy applies on average (deterministic)",
     )
     update: Literal["frozen", "best", "mean", "weighted", "checked"] = option(
         "checked",
