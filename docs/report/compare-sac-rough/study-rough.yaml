@@ -6,7 +6,7 @@
 #   cma-direct-* CMA-ES over the 240 per-muscle parameters, from the same body (encoded exactly)
 #   start-*      no search: sde's own body through the same final step
 # Every final body is then scored by sde as it is (final.iterations 0), its policy sampled over 32 episodes from
-# starts no run used. coevo study docs/report/compare-sac/study-rough.yaml --local --out results/study-compare-sac-rough
+# starts no run used. coevo study docs/report/compare-sac-rough/study-rough.yaml --local --out results/study-compare-sac-rough
 name: compare-sac-rough
 base: default
 set:
